@@ -1,0 +1,64 @@
+"""One exception family for cftlab.
+
+Every message names the field (or object), the offending value and the rule that was violated,
+so that a user can fix the input without reading the source.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "CftlabError",
+    "ConfigError",
+    "ResultError",
+    "ScenarioError",
+    "SimulationDiverged",
+    "TopologyError",
+]
+
+
+class CftlabError(Exception):
+    """Base class of every error raised on purpose by cftlab."""
+
+
+class ConfigError(CftlabError, ValueError):
+    """A parameter of a model part (controller, observer, leader, ...) violates its rule."""
+
+
+class ScenarioError(ConfigError):
+    """A scenario file or mapping is invalid; the message starts with the key path."""
+
+    def __init__(self, key: str, message: str) -> None:
+        self.key = key
+        super().__init__(f"{key}: {message}" if key else message)
+
+
+class TopologyError(ConfigError):
+    """The communication graph violates a structural rule (Assumptions 1-2 of the paper)."""
+
+
+class ResultError(CftlabError):
+    """A result file is missing, unreadable or not a cftlab result."""
+
+
+class SimulationDiverged(CftlabError, FloatingPointError):
+    """The closed loop produced a NaN or Inf.
+
+    Attributes
+    ----------
+    t : float
+        Simulated time (s) of the first step whose state is not finite.
+    robot : int
+        Index of the first robot with a non-finite entry (as labelled in the scenario).
+    quantity : str
+        Name of the state block (``q``, ``qd``, ``xhat``, ``vhat``, ``ahat``, ``Khat``, ``varpi``).
+    sample : int or None
+        Batch sample index, when the run was batched.
+    """
+
+    def __init__(self, t: float, robot: int, quantity: str, sample: int | None = None,
+                 detail: str = "") -> None:
+        self.t, self.robot, self.quantity, self.sample = t, robot, quantity, sample
+        where = f" in sample {sample}" if sample is not None else ""
+        msg = (f"simulation diverged at t = {t:.6g} s{where}: {quantity} of robot {robot} "
+               f"is not finite{(' (' + detail + ')') if detail else ''}")
+        super().__init__(msg)

@@ -1,0 +1,77 @@
+"""Headline metrics of a run (issue: foundation, item 5), computed from a result Dataset.
+
+Settling times are "the first recorded time after which the quantity stays below the tolerance
+until the end"; ``None`` means it never settled within the horizon. Resolution = ``record_every``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import xarray as xr
+from numpy.typing import NDArray
+
+__all__ = ["observer_convergence_time", "settle_time", "summary", "tracking_time"]
+
+
+def settle_time(t: NDArray[np.float64], err: NDArray[np.float64], tol: float) -> float | None:
+    """First ``t[k]`` such that ``err[j] < tol`` for every ``j >= k``; None if ``err[-1] >= tol``."""
+    err = np.asarray(err, dtype=float)
+    bad = np.flatnonzero(~(err < tol))
+    if bad.size == 0:
+        return float(t[0])
+    k = bad[-1] + 1
+    return None if k >= len(t) else float(t[k])
+
+
+def _max_abs(da: xr.DataArray) -> NDArray[np.float64]:
+    dims = [d for d in da.dims if d != "time"]
+    return np.abs(da).max(dim=dims).values
+
+
+def observer_convergence_time(ds: xr.Dataset, tol: float = 1e-2,
+                              quantities: tuple[str, ...] = ("x", "v", "a")) -> float | None:
+    """Time after which ``max_i |x~_i|`` (and ``|v~_i|``, ``|a~_i|`` as listed) stay below ``tol``."""
+    err = np.max([_max_abs(ds[f"{q}tilde"]) for q in quantities], axis=0)
+    return settle_time(ds["time"].values, err, tol)
+
+
+def tracking_time(ds: xr.Dataset, band: float = 0.1) -> float | None:
+    """Time after which every component of every ``e_i = q_i - r_i - x_{0,k}`` stays within ``±band``."""
+    return settle_time(ds["time"].values, _max_abs(ds["e"]), band)
+
+
+def _clean(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def summary(ds: xr.Dataset, observer_tol: float = 1e-2, band: float = 0.1, fine_band: float = 0.01,
+            after: float = 5.0) -> dict[str, Any]:
+    """Dictionary of headline metrics (JSON-ready: floats or None)."""
+    t = ds["time"].values
+    late = t >= after
+    tau = np.abs(ds["tau"].values)
+    out: dict[str, Any] = {
+        "observer_time_x": observer_convergence_time(ds, observer_tol, ("x",)),
+        "observer_time_v": observer_convergence_time(ds, observer_tol, ("v",)),
+        "observer_time_a": observer_convergence_time(ds, observer_tol, ("a",)),
+        "observer_time": observer_convergence_time(ds, observer_tol),
+        "observer_tol": observer_tol,
+        "tracking_time": tracking_time(ds, band),
+        "tracking_band": band,
+        "tracking_time_fine": tracking_time(ds, fine_band),
+        "tracking_band_fine": fine_band,
+        "final_time": float(t[-1]),
+        "final_max_abs_e": float(np.abs(ds["e"].isel(time=-1)).max()),
+        "final_max_abs_ed": float(np.abs(ds["ed"].isel(time=-1)).max()),
+        "final_max_abs_xtilde": float(np.abs(ds["xtilde"].isel(time=-1)).max()),
+        "peak_abs_tau": float(tau.max()),
+        "peak_abs_tau_after": float(tau[late].max()) if late.any() else None,
+        "after": after,
+        "final_varpi_max": float(ds["varpi"].isel(time=-1).max()),
+    }
+    return {k: _clean(v) for k, v in out.items()}

@@ -1,0 +1,106 @@
+"""Simulation results as a self-describing xarray Dataset saved to NetCDF.
+
+Dimensions: ``time`` (s), ``robot`` (labels as in the scenario), ``axis`` (joint 1..d), ``neuron``,
+``leader`` (one per cluster). Variables (all SI units, radians): ``q, qd`` joint state; ``xhat, vhat,
+ahat`` observer estimates; ``xtilde, vtilde, atilde`` observer errors (estimate - own leader);
+``e, ed`` tracking errors ``q - r - x0`` and ``qd - v0``; ``e_hat, ed_hat`` local errors; ``s`` the
+sliding vector; ``tau, tau1, tau2`` the commanded torques; ``psi`` the torque after the deadzone;
+``F`` the lumped uncertainty and ``eps`` the NN approximation error (Fig. 10); ``Khat`` the RBF
+weights, ``varpi`` the adaptive bound; ``x0, v0, a0`` the leaders; ``offsets``, ``cluster`` static.
+Attributes: ``scenario_toml`` (the full resolved scenario), ``seed``, ``integrator``, ``dt``,
+``record_every``, ``t_end``, ``cftlab_version``, ``graph_convention``, ``status`` and ``last_time``.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from .errors import ResultError
+
+__all__ = ["Result"]
+
+FORMAT = "cftlab-result/1"
+
+
+class Result:
+    """One simulated run. ``result.ds`` is the Dataset; ``result["e"]`` indexes it."""
+
+    def __init__(self, ds: xr.Dataset) -> None:
+        self.ds = ds
+
+    def __getitem__(self, key: str) -> xr.DataArray:
+        return self.ds[key]
+
+    @property
+    def attrs(self) -> dict[str, Any]:
+        return dict(self.ds.attrs)
+
+    @property
+    def seed(self) -> int:
+        return int(self.ds.attrs["seed"])
+
+    @property
+    def time(self) -> np.ndarray:
+        return self.ds["time"].values
+
+    @property
+    def scenario(self):
+        """The resolved :class:`~cftlab.scenario.Scenario` this result was produced from."""
+        import tomllib
+
+        from .scenario import Scenario
+
+        return Scenario.from_dict(tomllib.loads(self.ds.attrs["scenario_toml"]), source="result")
+
+    def summary(self, **kwargs: Any) -> dict[str, Any]:
+        """Headline metrics (:func:`cftlab.metrics.summary`) plus the run's identity."""
+        from .metrics import summary
+
+        out = {"scenario": self.ds.attrs.get("scenario_name"), "seed": self.seed,
+               "integrator": self.ds.attrs.get("integrator"), "dt": float(self.ds.attrs.get("dt")),
+               "n_robots": int(self.ds.sizes["robot"]), "status": self.ds.attrs.get("status")}
+        out.update(summary(self.ds, **kwargs))
+        if "wall_time_s" in self.ds.attrs:
+            out["wall_time_s"] = float(self.ds.attrs["wall_time_s"])
+        return out
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write NetCDF atomically (a temporary file renamed into place: never a half-written file)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".nc", dir=path.parent)
+        os.close(fd)
+        try:
+            self.ds.to_netcdf(tmp, engine="netcdf4")
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> Result:
+        """Read a result written by :meth:`save` (fully loaded into memory, file closed)."""
+        path = Path(path)
+        if not path.is_file():
+            raise ResultError(f"result file {str(path)!r} does not exist")
+        try:
+            with xr.open_dataset(path, engine="netcdf4") as ds:
+                ds = ds.load()
+        except (OSError, ValueError) as exc:
+            raise ResultError(f"result file {str(path)!r} is not a readable NetCDF file ({exc})") from None
+        if ds.attrs.get("format") != FORMAT:
+            raise ResultError(f"result file {str(path)!r} is not a cftlab result (format attribute "
+                              f"{ds.attrs.get('format')!r}, expected {FORMAT!r})")
+        return cls(ds)
+
+    def __repr__(self) -> str:
+        a = self.ds.attrs
+        return (f"Result(scenario={a.get('scenario_name')!r}, seed={a.get('seed')}, "
+                f"robots={self.ds.sizes.get('robot')}, t=[0, {float(self.time[-1]):g}] s)")
