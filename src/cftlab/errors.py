@@ -29,7 +29,13 @@ class ScenarioError(ConfigError):
 
     def __init__(self, key: str, message: str) -> None:
         self.key = key
-        super().__init__(f"{key}: {message}" if key else message)
+        if not key:
+            text = message
+        elif message.startswith("= "):
+            text = f"{key} {message}"
+        else:
+            text = f"{key}: {message}"
+        super().__init__(text)
 
 
 class TopologyError(ConfigError):
@@ -51,14 +57,14 @@ class SimulationDiverged(CftlabError, FloatingPointError):
         Index of the first robot with a non-finite entry (as labelled in the scenario).
     quantity : str
         Name of the state block (``q``, ``qd``, ``xhat``, ``vhat``, ``ahat``, ``Khat``, ``varpi``).
-    sample : int or None
-        Batch sample index, when the run was batched.
+    seed : int or None
+        Seed of the sample that diverged (batched runs carry several seeds).
     """
 
-    def __init__(self, t: float, robot: int, quantity: str, sample: int | None = None,
+    def __init__(self, t: float, robot: int, quantity: str, seed: int | None = None,
                  detail: str = "") -> None:
-        self.t, self.robot, self.quantity, self.sample = t, robot, quantity, sample
-        where = f" in sample {sample}" if sample is not None else ""
+        self.t, self.robot, self.quantity, self.seed = t, robot, quantity, seed
+        where = f" (seed {seed})" if seed is not None else ""
         msg = (f"simulation diverged at t = {t:.6g} s{where}: {quantity} of robot {robot} "
                f"is not finite{(' (' + detail + ')') if detail else ''}")
         super().__init__(msg)

@@ -78,6 +78,7 @@ class Result:
         os.close(fd)
         try:
             self.ds.to_netcdf(tmp, engine="netcdf4")
+            os.chmod(tmp, 0o644)
             os.replace(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)

@@ -359,23 +359,37 @@ def _build_leader(lc: Any, k: int):
 
 
 # -------------------------------------------------------------------- errors
+_UNION_TAGS = {"circle", "sinusoid", "polynomial", "python"}
+
+
+def _clean_loc(loc: tuple[Any, ...]) -> str:
+    """Key path of a pydantic error location, without union-member tags such as ``constrained-float``."""
+    parts: list[str] = []
+    for i, p in enumerate(loc):
+        p = str(p)
+        if i > 0 and str(loc[i - 1]).isdigit() and p in _UNION_TAGS:
+            continue
+        if not (p.isidentifier() or p.isdigit()):
+            continue
+        parts.append(p)
+    return ".".join(parts) or "<root>"
+
+
 def _first_error(exc: ValidationError, source: str) -> ScenarioError:
     errs = exc.errors(include_url=False)
+    keys = list(dict.fromkeys(_clean_loc(e["loc"]) for e in errs))
     e = errs[0]
-    loc = [str(p) for p in e["loc"]]
-    # drop pydantic's union-member tags (e.g. "circle" inside leaders.0.circle.radius)
-    loc = [p for i, p in enumerate(loc) if not (i > 0 and loc[i - 1].isdigit()
-                                               and p in ("circle", "sinusoid", "polynomial", "python"))]
-    key = ".".join(loc) or "<root>"
+    key = _clean_loc(e["loc"])
     msg = e["msg"]
     if e["type"] == "extra_forbidden":
         msg = "unknown key (not part of the scenario schema)"
     elif e["type"] == "missing":
         msg = "required key is missing"
-    inp = e.get("input")
-    shown = "" if e["type"] == "missing" else f" = {_short(inp)}"
-    more = f" (and {len(errs) - 1} more problem{'s' if len(errs) > 2 else ''})" if len(errs) > 1 else ""
-    return ScenarioError(key, f"{msg}{shown}{more} [in {source}]".replace(": =", " =").lstrip())
+    elif key.endswith("rbf.width"):
+        msg = "expected a number > 0 or 'haykin'"
+    more = f" (and {len(keys) - 1} more problem{'s' if len(keys) > 2 else ''})" if len(keys) > 1 else ""
+    shown = "" if e["type"] == "missing" else f"= {_short(e.get('input'))}: "
+    return ScenarioError(key, f"{shown}{msg}{more} (in {source})")
 
 
 def _short(v: Any) -> str:

@@ -1,0 +1,25 @@
+"""Shared fixtures. The full-horizon paper runs are computed once per session (batched over seeds)."""
+
+from __future__ import annotations
+
+import pytest
+
+import cftlab as cft
+
+PAPER_SEEDS = [0, 1, 2, 3, 4]
+
+
+@pytest.fixture(scope="session")
+def paper():
+    return cft.load_scenario("paper")
+
+
+@pytest.fixture(scope="session")
+def paper_runs(paper):
+    """The paper scenario, seeds 0-4, 15 s, RK4, dt = 5e-4 s (one batched integration)."""
+    return cft.simulate_batch(paper, PAPER_SEEDS, progress=False)
+
+
+@pytest.fixture(scope="session")
+def paper_run0(paper_runs):
+    return paper_runs[0]
