@@ -191,6 +191,160 @@ def summary(result: Annotated[Path, typer.Argument(help="A result.nc written by 
 
 
 @app.command()
+def bounds(scenario: ScenarioArg, set_: SetOpt = None) -> None:
+    """Settling-time bounds T_e, T_l, T_f (spec §3, §7, §8) under every convention, with their conditions."""
+    from rich.table import Table
+
+    from . import bounds as B
+    from .errors import CftlabError
+
+    try:
+        sc = _load(scenario, set_)
+        obs = B.observer_phase(sc)
+        reach, slide = B.local_phases(sc)
+        times = B.paper_times(sc)
+    except CftlabError as exc:
+        _fail(str(exc))
+    t = Table(title=f"settling-time bounds of {sc.name}", header_style="bold")
+    for col in ("phase", "sigma", "eta", "p", "q", "theta", "classical", "theta-variant", "exact (least)"):
+        t.add_column(col, justify="right" if col != "phase" else "left")
+    for ph in (obs, reach, slide):
+        try:
+            tv = f"{ph.bound('theta'):.4f}"
+        except CftlabError:
+            tv = "n/a (theta > 1)"
+        t.add_row(ph.name, f"{ph.sigma:.4g}", f"{ph.eta:.4g}", f"{ph.p:.4g}", f"{ph.q:.4g}", f"{ph.theta:.4g}",
+                  f"{ph.bound('classical'):.4f}", tv, f"{ph.bound('exact'):.4f}")
+    con = _console()
+    con.print(t)
+    t2 = Table(title="T_e, T_l, T_f = T_e + T_l (s)", header_style="bold")
+    for col in ("convention", "T_e", "T_l", "T_f", "how"):
+        t2.add_column(col)
+    how = {"paper": "eta-terms of each local phase (reproduces the printed 0.38 / 9.36 / 9.74)",
+           "classical": "both terms of both local phases (Lemma 1)",
+           "exact": "least upper bound of each phase (Aldana-Lopez et al. 2019)"}
+    for conv, v in times.items():
+        t2.add_row(conv, f"{v['T_e']:.4f}", f"{v['T_l']:.4f}", f"{v['T_f']:.4f}", how[conv])
+    con.print(t2)
+    c, o = sc.controller, sc.observer
+    t3 = Table(title="conditions", header_style="bold")
+    t3.add_column("condition")
+    t3.add_column("needed by")
+    t3.add_column("met")
+    rows = [
+        ("m1/n1 > 1 > m2/n2", "observer (8)", o.m1 / o.n1 > 1 > o.m2 / o.n2),
+        ("sigma_min, eta_min > 0", "observer (9)", min(o.sigma) > 0 and min(o.eta) > 0),
+        ("theta_1 <= 1", "theta-variant of T_e", obs.theta <= 1),
+        ("m3 > n3, m4 < n4 < 2 m4 (odd)", "local layer, NTSM", c.m3 > c.n3 and c.m4 < c.n4 < 2 * c.m4),
+        ("m3/n3 >= 1 + m4/n4", "Gamma_i non-singular (spec §11.2)", c.m3 * c.n4 >= c.n3 * (c.n4 + c.m4)),
+        ("theta_2 <= 1", "eq. (27) variant of T_l", reach.theta <= 1),
+        ("beta_i >= |K~^T phi|_inf + varpi~_i", "eq. (16)", "not checkable (unknown K~, varpi~)"),
+    ]
+    for cond, need, ok in rows:
+        t3.add_row(cond, need, ok if isinstance(ok, str) else ("yes" if ok else "NO"))
+    con.print(t3)
+
+
+@app.command()
+def sweep(scenario: ScenarioArg,
+          samples: Annotated[int, typer.Option(help="Initial-state draws per grid point.")] = 8,
+          seed: Annotated[int, typer.Option(help="Root seed (numpy SeedSequence).")] = 0,
+          set_: Annotated[list[str] | None, typer.Option("--set", help="key.path=v1,v2,... (a grid axis; "
+                                                         "one value = a fixed override).")] = None,
+          workers: Annotated[int, typer.Option(help="Local worker processes.")] = 1,
+          scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address tcp://host:port.")] = None,
+          batch: Annotated[int, typer.Option(help="Seeds per vectorised integration.")] = 8,
+          out: Annotated[Path, typer.Option(help="Output directory (resumable).")] = Path("runs/sweep"),
+          progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True) -> None:
+    """Seeded Monte Carlo / parameter sweep; resumes an interrupted sweep with the same arguments."""
+    from .errors import CftlabError
+    from .sweep import parse_grid, run_sweep
+
+    try:
+        sc = _load(scenario, None)
+        grid = parse_grid(set_ or [])
+        fixed = {k: v[0] for k, v in grid if len(v) == 1}
+        if fixed:
+            sc = sc.with_overrides(fixed)
+        grid = [(k, v) for k, v in grid if len(v) > 1]
+        info = run_sweep(sc, samples, seed, out, grid=grid, workers=workers, scheduler=scheduler, batch=batch,
+                         progress=progress)
+    except CftlabError as exc:
+        _fail(str(exc))
+    rate = info["samples_per_min"]
+    _console().print(f"sweep: {info['done']}/{info['total']} samples ({info['failed']} failed), "
+                     f"{info['computed']} computed now, {info['skipped']} already done, "
+                     f"{info['wall_s']:.1f} s" + (f", {rate:.1f} samples/min" if rate else "")
+                     + f"; wrote {out / 'metrics.csv'} and {out / 'sweep.nc'}")
+
+
+@app.command()
+def rerun(sweep_dir: Annotated[Path, typer.Argument(help="A sweep output directory.")],
+          sample: Annotated[int, typer.Argument(help="Global sample index (metrics.csv 'sample').")],
+          out: Annotated[Path | None, typer.Option(help="Write result.nc and summary.json here.")] = None) -> None:
+    """Rerun one sample of a sweep alone and print its metrics."""
+    from .errors import CftlabError
+    from .sweep import rerun as _rerun
+
+    try:
+        res = _rerun(sweep_dir, sample)
+    except (CftlabError, FileNotFoundError) as exc:
+        _fail(str(exc))
+    summ = res.summary()
+    if out is not None:
+        _write_outputs(out, {"result.nc": lambda p: res.ds.to_netcdf(p, engine="netcdf4"),
+                             "summary.json": lambda p: p.write_text(json.dumps(summ, indent=2) + "\n")})
+    _console().print(_summary_table(summ, f"sample {sample} of {sweep_dir} (seed {res.seed})"))
+
+
+study_app = typer.Typer(help="Studies that test the paper's claims by simulation.", no_args_is_help=True)
+app.add_typer(study_app, name="study")
+
+
+@study_app.command("fixed-time")
+def study_fixed_time(scenario: ScenarioArg = "paper",
+                     samples: Annotated[int, typer.Option(help="Samples per magnitude.")] = 20,
+                     k_min: Annotated[int, typer.Option(help="Smallest magnitude exponent k (10^k).")] = -2,
+                     k_max: Annotated[int, typer.Option(help="Largest magnitude exponent k.")] = 3,
+                     seed: Annotated[int, typer.Option(help="Root seed.")] = 0,
+                     workers: Annotated[int, typer.Option(help="Worker processes (one magnitude each).")] = 1,
+                     set_: SetOpt = None,
+                     out: Annotated[Path, typer.Option(help="Output directory.")] = Path("runs/fixed-time"),
+                     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True) -> None:
+    """Settling times against initial magnitudes 10^k with the T_e, T_l, T_f lines; prints the verdict."""
+    from rich.table import Table
+
+    from .errors import CftlabError
+    from .study import fixed_time_study, write_study
+
+    if k_max < k_min:
+        _fail(f"--k-max = {k_max}: expected >= --k-min = {k_min}")
+    if samples < 1:
+        _fail(f"--samples = {samples}: expected >= 1")
+    try:
+        sc = _load(scenario, set_)
+        st = fixed_time_study(sc, ks=list(range(k_min, k_max + 1)), samples=samples, seed=seed, workers=workers,
+                              progress=progress)
+    except CftlabError as exc:
+        _fail(str(exc))
+    write_study(st, out)
+    t = Table(title=f"fixed-time study of {sc.name} ({samples} samples per magnitude, t_end = "
+                    f"{sc.simulation.t_end:g} s)", header_style="bold")
+    for col in ("magnitude", "diverged", "observer max (s)", "|e|<0.1 median/max (s)", "|e|<0.01 median/max (s)",
+                "not settled"):
+        t.add_column(col, justify="right")
+    for p in st["per_magnitude"]:
+        t.add_row(f"1e{p['k']:g}", str(p["diverged"]), _fmt(p["observer_time_max"]),
+                  f"{_fmt(p['tracking_time_0_1_median'])} / {_fmt(p['tracking_time_0_1_max'])}",
+                  f"{_fmt(p['tracking_time_0_01_median'])} / {_fmt(p['tracking_time_0_01_max'])}",
+                  str(p["not_settled_0_1"]))
+    con = _console()
+    con.print(t)
+    con.print(f"verdict: {st['verdict']}")
+    con.print(f"wrote {out}/study.csv, study.json, study.png, study.pdf")
+
+
+@app.command()
 def scenarios() -> None:
     """List the packaged scenarios."""
     from .scenario import load_scenario, packaged_scenarios

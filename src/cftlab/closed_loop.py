@@ -180,12 +180,15 @@ class ClosedLoop:
         return self._evaluate(t, x, True)[1]
 
     # ------------------------------------------------------------------ initial state and checks
-    def initial_state(self, q0: Arr, qd0: Arr) -> Arr:
-        """Flat state with the given joint state; observers, ``Khat`` and ``varpi`` start at 0 (spec §9.3)."""
+    def initial_state(self, q0: Arr, qd0: Arr, xi0: Arr | None = None) -> Arr:
+        """Flat state with the given joint state; observers (unless ``xi0`` is given), ``Khat`` and
+        ``varpi`` start at 0 (spec §9.3)."""
         q0 = np.asarray(q0, dtype=float)
         lead = q0.shape[:-2]
         zeros = {k: np.zeros(shp) for k, (_, shp) in self.layout.slices.items()}
         zeros["q"], zeros["qd"] = q0, np.asarray(qd0, dtype=float)
+        if xi0 is not None:
+            zeros["xi"] = np.asarray(xi0, dtype=float)
         return self.layout.pack(zeros, lead)
 
     def diverged(self, t: float, x: Arr, sample_ids: list[int] | None = None) -> SimulationDiverged:

@@ -21,7 +21,7 @@ from .integrate import integrate, n_steps
 from .results import FORMAT, Result
 from .scenario import Scenario, load_scenario
 
-__all__ = ["simulate", "simulate_batch"]
+__all__ = ["simulate", "simulate_batch", "simulate_batch_tolerant"]
 
 STATE_KEYS = ("q", "qd", "xhat", "vhat", "ahat", "Khat", "varpi")
 SIGNAL_KEYS = ("s", "e_hat", "ed_hat", "tau", "tau1", "tau2", "psi", "F", "eps")
@@ -97,7 +97,7 @@ def _resolve(scenario: Scenario | str, overrides: dict[str, Any]) -> Scenario:
 def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float | None = None,
                    t_end: float | None = None, integrator: str | None = None,
                    record_every: float | None = None, progress: bool | None = None,
-                   initial: Callable[[int], tuple[np.ndarray, np.ndarray]] | None = None) -> list[Result]:
+                   initial: Callable[[int], tuple[np.ndarray, ...]] | None = None) -> list[Result]:
     """Simulate several seeds of one scenario in one vectorised integration.
 
     Parameters
@@ -111,7 +111,8 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
     progress : bool, optional
         Show a progress bar on runs longer than a second (default: when stderr is a terminal).
     initial : callable, optional
-        ``initial(seed) -> (q0, qd0)`` replacing the scenario's uniform draw.
+        ``initial(seed) -> (q0, qd0)`` or ``(q0, qd0, xi0)`` replacing the scenario's uniform draw
+        (``xi0`` of shape (N, 3, d): initial observer estimates, default 0).
 
     Raises
     ------
@@ -126,7 +127,7 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
     model = sc.build()
     s = sc.simulation
     draws = [(initial or sc.sample_initial)(seed) for seed in seeds]
-    x0 = np.stack([model.initial_state(q, qd) for q, qd in draws])
+    x0 = np.stack([model.initial_state(*dr) for dr in draws])
     n_rec = n_steps(s.t_end, s.dt) // n_steps(s.record_every, s.dt, "record_every") + 1
     rec = _Recorder(model, n_rec, len(seeds))
     show = sys.stderr.isatty() if progress is None else progress
@@ -152,7 +153,7 @@ def simulate(scenario: Scenario | str, seed: int | None = None, **kwargs: Any) -
 
 
 def _dataset(model, sc: Scenario, rec: _Recorder, b: int, seed: int, wall: float, toml_text: str,
-             draw: tuple[np.ndarray, np.ndarray]) -> Result:
+             draw: tuple[np.ndarray, ...]) -> Result:
     from . import __version__
 
     topo = model.topology
@@ -198,3 +199,23 @@ def _dataset(model, sc: Scenario, rec: _Recorder, b: int, seed: int, wall: float
     for k, u in units.items():
         ds[k].attrs["units"] = u
     return Result(ds)
+
+
+def simulate_batch_tolerant(scenario: Scenario, seeds: Sequence[int], **kwargs: Any) -> dict[int, Result | str]:
+    """Like :func:`simulate_batch`, but a sample that diverges is dropped (its error message is returned
+    in its place) and the others are integrated again without it. Returns ``{seed: Result or message}``."""
+    from .errors import SimulationDiverged
+
+    todo = [int(s) for s in seeds]
+    out: dict[int, Result | str] = {}
+    while todo:
+        try:
+            res = simulate_batch(scenario, todo, **kwargs)
+        except SimulationDiverged as exc:
+            bad = exc.seed if exc.seed in todo else todo[0]
+            out[bad] = str(exc)
+            todo.remove(bad)
+            continue
+        out.update(zip(todo, res, strict=True))
+        break
+    return out

@@ -1,0 +1,373 @@
+"""Seeded Monte Carlo and parameter sweeps: local processes by default, a Dask cluster on request.
+
+A sweep is ``samples`` initial-state draws at every point of a parameter grid (the Cartesian product
+of ``--set key=v1,v2,...``). Sample ``k`` uses the seed ``SeedSequence(seed).spawn(samples)[k]``
+reduced to a 63-bit integer (stored), the same at every grid point (paired comparisons); global sample
+index = ``point * samples + k``. Samples run in fixed chunks of ``batch`` seeds of one grid point
+(one vectorised integration each), so the numbers do not depend on the number of workers, on the
+scheduler, or on interruptions.
+
+Output directory::
+
+    sweep.json            manifest (scenario, grid, samples, seed, batch): a restart must match it
+    samples/NNNNNN.nc     one finished sample (written atomically), or NNNNNN.failed.json
+    metrics.csv           one row per sample: index, grid values, seed, status, metrics, error
+    sweep.nc              every finished sample along a ``sample`` dimension
+
+A sweep that is interrupted and started again with the same arguments skips finished samples.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import os
+import tempfile
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import CftlabError, ConfigError
+
+__all__ = ["SweepPlan", "parse_grid", "rerun", "run_sweep", "sample_seeds"]
+
+MANIFEST = "cftlab-sweep/1"
+
+
+def _split_top(raw: str) -> list[str]:
+    """Split on commas that are not inside brackets or quotes."""
+    out, depth, cur, quote = [], 0, [], ""
+    for ch in raw:
+        if quote:
+            cur.append(ch)
+            if ch == quote:
+                quote = ""
+            continue
+        if ch in "\"'":
+            quote = ch
+        elif ch in "[{":
+            depth += 1
+        elif ch in "]}":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            out.append("".join(cur))
+            cur = []
+            continue
+        cur.append(ch)
+    out.append("".join(cur))
+    return [s.strip() for s in out]
+
+
+def parse_grid(items: Iterable[str]) -> list[tuple[str, list[Any]]]:
+    """``["a.b=1,2", "c=[0,1]"]`` -> ``[("a.b", [1, 2]), ("c", [[0, 1]])]`` (values read as TOML)."""
+    from .scenario import parse_override
+
+    grid: list[tuple[str, list[Any]]] = []
+    for item in items:
+        key, _, raw = item.partition("=")
+        if not _:
+            raise ConfigError(f"--set {item!r}: expected key.path=v1,v2,...")
+        vals = [parse_override(f"{key}={v}")[1] for v in _split_top(raw)]
+        if any(k == key.strip() for k, _ in grid):
+            raise ConfigError(f"--set: key {key.strip()!r} is given twice")
+        grid.append((key.strip(), vals))
+    return grid
+
+
+def sample_seeds(seed: int, samples: int) -> list[int]:
+    """Per-sample integer seeds from ``numpy.random.SeedSequence(seed).spawn(samples)`` (63 bits each)."""
+    if samples < 1:
+        raise ConfigError(f"samples = {samples}: expected >= 1")
+    return [int(c.generate_state(1, np.uint64)[0] >> np.uint64(1)) for c in np.random.SeedSequence(seed).spawn(samples)]
+
+
+@dataclass
+class SweepPlan:
+    """What a sweep computes; equal plans give equal numbers."""
+
+    scenario_toml: str
+    samples: int
+    seed: int
+    grid: list[tuple[str, list[Any]]] = field(default_factory=list)
+    batch: int = 8
+
+    def __post_init__(self) -> None:
+        if self.batch < 1:
+            raise ConfigError(f"batch = {self.batch}: expected >= 1")
+        self.seeds = sample_seeds(self.seed, self.samples)
+
+    @property
+    def points(self) -> list[dict[str, Any]]:
+        keys = [k for k, _ in self.grid]
+        return [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*(v for _, v in self.grid))]
+
+    @property
+    def n_total(self) -> int:
+        return len(self.points) * self.samples
+
+    def chunks(self) -> list[tuple[int, list[int]]]:
+        """``(point, [global sample indices])`` in fixed blocks of ``batch``."""
+        out = []
+        for p in range(len(self.points)):
+            for start in range(0, self.samples, self.batch):
+                ks = range(start, min(start + self.batch, self.samples))
+                out.append((p, [p * self.samples + k for k in ks]))
+        return out
+
+    def manifest(self) -> dict[str, Any]:
+        return {"format": MANIFEST, "scenario_toml": self.scenario_toml, "samples": self.samples,
+                "seed": self.seed, "grid": [[k, v] for k, v in self.grid], "batch": self.batch,
+                "sample_seeds": self.seeds}
+
+
+def _scenario_for(scenario_toml: str, point: dict[str, Any]):
+    import tomllib
+
+    from .scenario import Scenario
+
+    sc = Scenario.from_dict(tomllib.loads(scenario_toml), source="sweep")
+    return sc.with_overrides(point) if point else sc
+
+
+def _run_chunk(scenario_toml: str, point: dict[str, Any], seeds: list[int], indices: list[int]
+               ) -> list[tuple[int, str, Any]]:
+    """Worker: one batched integration; returns ``(index, "ok", Dataset)`` or ``(index, "failed", message)``.
+
+    A divergence fails only the sample that diverged (the others are run again without it).
+    """
+    from .simulation import simulate_batch_tolerant
+
+    res = simulate_batch_tolerant(_scenario_for(scenario_toml, point), seeds, progress=False)
+    out = []
+    for idx, seed in zip(indices, seeds, strict=True):
+        r = res[seed]
+        if isinstance(r, str):
+            out.append((idx, "failed", r))
+        else:
+            r.ds.attrs["sample"] = idx
+            out.append((idx, "ok", r.ds))
+    return out
+
+
+def _atomic_write(path: Path, writer: Callable[[Path], None]) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=path.parent)
+    os.close(fd)
+    try:
+        writer(Path(tmp))
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+
+
+def _sample_path(out: Path, idx: int, failed: bool = False) -> Path:
+    return out / "samples" / (f"{idx:06d}.failed.json" if failed else f"{idx:06d}.nc")
+
+
+def _done(out: Path, idx: int) -> bool:
+    return _sample_path(out, idx).exists() or _sample_path(out, idx, True).exists()
+
+
+def run_sweep(scenario: Any, samples: int, seed: int, out: str | os.PathLike[str], *,
+              grid: Sequence[tuple[str, list[Any]]] | None = None, workers: int = 1, scheduler: str | None = None,
+              batch: int = 8, progress: bool = True, max_chunks: int | None = None) -> dict[str, Any]:
+    """Run (or resume) a sweep; see the module docstring for the layout of ``out``.
+
+    Parameters
+    ----------
+    scenario : Scenario or str
+        Base scenario (grid overrides are applied on top of it).
+    samples, seed : int
+        Initial-state draws per grid point and the root seed.
+    grid : list of (key, values)
+        Parameter grid (Cartesian product); see :func:`parse_grid`.
+    workers : int
+        Local worker processes (1 = in this process).
+    scheduler : str, optional
+        ``tcp://host:port`` of a Dask distributed scheduler (needs the ``dask`` extra).
+    batch : int
+        Seeds per vectorised integration.
+    max_chunks : int, optional
+        Stop after this many chunks (for tests of interruption).
+
+    Returns
+    -------
+    dict
+        ``{"done": n, "failed": n, "computed": n, "skipped": n, "wall_s": t, "samples_per_min": r}``.
+    """
+    from .scenario import load_scenario
+
+    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    grid = list(grid or [])
+    for key, vals in grid:  # validate every grid point before anything runs
+        for v in vals:
+            sc.with_overrides({key: v})
+    plan = SweepPlan(sc.to_toml(), samples, seed, grid, batch)
+    for p in plan.points:
+        sc.with_overrides(p) if p else sc
+    out = Path(out)
+    (out / "samples").mkdir(parents=True, exist_ok=True)
+    man_path = out / "sweep.json"
+    man = plan.manifest()
+    if man_path.exists():
+        old = json.loads(man_path.read_text())
+        for k in man:
+            if old.get(k) != man[k]:
+                raise ConfigError(f"sweep directory {str(out)!r} holds a different sweep ({k!r} differs); "
+                                  "use another --out or the same arguments")
+    else:
+        _atomic_write(man_path, lambda p: p.write_text(json.dumps(man, indent=1)))
+    points = plan.points
+    todo = [(p, ix) for p, ix in plan.chunks() if not all(_done(out, i) for i in ix)]
+    if max_chunks is not None:
+        todo = todo[:max_chunks]
+    skipped = plan.n_total - sum(len(ix) for _, ix in todo)
+    n_done, n_failed, n_computed = skipped, 0, 0
+    t0 = time.perf_counter()
+    bar = _SweepBar(plan.n_total, skipped, progress)
+
+    def handle(results: list[tuple[int, str, Any]]) -> None:
+        nonlocal n_done, n_failed, n_computed
+        for idx, status, payload in results:
+            if _done(out, idx):
+                continue
+            if status == "ok":
+                _atomic_write(_sample_path(out, idx), lambda p, ds=payload: ds.to_netcdf(p, engine="netcdf4"))
+            else:
+                _atomic_write(_sample_path(out, idx, True),
+                              lambda p, m=payload: p.write_text(json.dumps({"error": m})))
+                n_failed += 1
+            n_done += 1
+            n_computed += 1
+        bar.update(n_done, n_failed, n_computed, time.perf_counter() - t0)
+
+    args = [(plan.scenario_toml, points[p], [plan.seeds[i % samples] for i in ix], ix) for p, ix in todo]
+    try:
+        if scheduler:
+            try:
+                from dask.distributed import Client, as_completed
+            except ImportError as exc:  # pragma: no cover - depends on the extra
+                raise ConfigError("--scheduler needs Dask: pip install 'cftlab[dask]'") from exc
+            with Client(scheduler, timeout="30s") as client:
+                futs = [client.submit(_run_chunk, *a, pure=False) for a in args]
+                for fut in as_completed(futs):
+                    handle(fut.result())
+        elif workers > 1 and len(args) > 1:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+            from concurrent.futures import as_completed as cf_completed
+
+            with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+                futs = [pool.submit(_run_chunk, *a) for a in args]
+                for fut in cf_completed(futs):
+                    handle(fut.result())
+        else:
+            for a in args:
+                handle(_run_chunk(*a))
+    finally:
+        bar.close()
+    _write_tables(out, plan)
+    wall = time.perf_counter() - t0
+    n_ok = sum(1 for i in range(plan.n_total) if _sample_path(out, i).exists())
+    n_fail_all = sum(1 for i in range(plan.n_total) if _sample_path(out, i, True).exists())
+    return {"total": plan.n_total, "done": n_ok + n_fail_all, "ok": n_ok, "failed": n_fail_all,
+            "computed": n_computed, "skipped": skipped, "wall_s": wall,
+            "samples_per_min": (60.0 * n_computed / wall) if wall > 0 and n_computed else None}
+
+
+class _SweepBar:
+    def __init__(self, total: int, done: int, enabled: bool) -> None:
+        self.bar = None
+        if enabled:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self.bar = Progress(TextColumn("[bold]sweep"), BarColumn(), MofNCompleteColumn(),
+                                TextColumn("failed {task.fields[failed]}"), TextColumn("{task.fields[rate]}"),
+                                TimeElapsedColumn(), console=Console(stderr=True))
+            self.bar.start()
+            self.task = self.bar.add_task("sweep", total=total, completed=done, failed=0, rate="")
+
+    def update(self, done: int, failed: int, computed: int, wall: float) -> None:
+        if self.bar is not None:
+            rate = f"{60 * computed / wall:.1f} samples/min" if wall > 0 else ""
+            self.bar.update(self.task, completed=done, failed=failed, rate=rate)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+
+
+def _metric_row(ds) -> dict[str, Any]:
+    from .results import Result
+
+    s = Result(ds).summary()
+    skip = ("scenario", "integrator", "dt", "n_robots", "seed", "status", "wall_time_s")
+    return {k: v for k, v in s.items() if k not in skip}
+
+
+def _write_tables(out: Path, plan: SweepPlan) -> None:
+    """Rebuild ``metrics.csv`` and ``sweep.nc`` from the per-sample files."""
+    import xarray as xr
+
+    rows: list[dict[str, Any]] = []
+    dsets = []
+    keys = [k for k, _ in plan.grid]
+    points = plan.points
+    for idx in range(plan.n_total):
+        p, k = divmod(idx, plan.samples)
+        base = {"sample": idx, **{key: json.dumps(points[p][key]) for key in keys},
+                "seed": plan.seeds[k]}
+        okp, fp = _sample_path(out, idx), _sample_path(out, idx, True)
+        if okp.exists():
+            with xr.open_dataset(okp, engine="netcdf4") as ds:
+                ds = ds.load()
+            rows.append({**base, "status": "ok", **_metric_row(ds), "error": ""})
+            ds = ds.drop_vars([v for v in ("q_initial", "qd_initial") if v not in ds])
+            ds = ds.expand_dims(sample=[idx])
+            ds["seed"] = ("sample", [plan.seeds[k]])
+            for key in keys:
+                ds[f"grid:{key}"] = ("sample", [json.dumps(points[p][key])])
+            dsets.append(ds)
+        elif fp.exists():
+            rows.append({**base, "status": "failed", "error": json.loads(fp.read_text())["error"]})
+    fields: list[str] = []
+    for r in rows:
+        for f in r:
+            if f not in fields:
+                fields.append(f)
+
+    def write_csv(path: Path) -> None:
+        with path.open("w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=fields, restval="")
+            w.writeheader()
+            for r in rows:
+                w.writerow({k: ("" if v is None else v) for k, v in r.items()})
+
+    _atomic_write(out / "metrics.csv", write_csv)
+    if dsets:
+        combined = xr.concat(dsets, dim="sample", combine_attrs="drop_conflicts")
+        combined.attrs.update({"format": "cftlab-sweep-result/1", "sweep_seed": plan.seed,
+                               "samples_per_point": plan.samples, "grid": json.dumps(plan.grid),
+                               "base_scenario_toml": plan.scenario_toml})
+        _atomic_write(out / "sweep.nc", lambda p: combined.to_netcdf(p, engine="netcdf4"))
+
+
+def rerun(out: str | os.PathLike[str], index: int):
+    """Rerun one sample of a finished or partial sweep alone; returns its :class:`~cftlab.results.Result`."""
+    from .simulation import simulate
+
+    man = json.loads((Path(out) / "sweep.json").read_text())
+    if man.get("format") != MANIFEST:
+        raise CftlabError(f"{out}: not a cftlab sweep directory")
+    plan = SweepPlan(man["scenario_toml"], man["samples"], man["seed"], [(k, v) for k, v in man["grid"]],
+                     man["batch"])
+    if not 0 <= index < plan.n_total:
+        raise ConfigError(f"sample = {index}: expected 0..{plan.n_total - 1}")
+    p, k = divmod(index, plan.samples)
+    return simulate(_scenario_for(plan.scenario_toml, plan.points[p]), plan.seeds[k], progress=False)
