@@ -39,6 +39,16 @@ def _load(scenario: str, overrides: list[str] | None):
     return load_scenario(scenario, overrides or None)
 
 
+def _load_or_generate(scenario: str, overrides: list[str] | None, generate: str | None):
+    if generate is None:
+        return _load(scenario, overrides)
+    from .scenarios import generate as gen
+    from .scenarios import parse_generate
+
+    sc = gen(**parse_generate(generate))
+    return sc.with_overrides(overrides) if overrides else sc
+
+
 def _fmt(v: Any) -> str:
     if v is None:
         return "never"
@@ -103,48 +113,159 @@ def run(scenario: ScenarioArg = "paper",
         dt: Annotated[float | None, typer.Option(help="Integration step (s).")] = None,
         t_end: Annotated[float | None, typer.Option("--t-end", help="Horizon (s).")] = None,
         set_: SetOpt = None,
+        figures: Annotated[bool, typer.Option("--figures", help="Also write Figs. 5-11 to DIR/figures.")] = False,
+        generate: Annotated[str | None, typer.Option(help="Generate the network instead: n_clusters=K,"
+                                                     "robots_per_cluster=n[,seed=s,t_end=T].")] = None,
+        backend: Annotated[str | None, typer.Option(help="auto, numpy or numba.")] = None,
+        stream: Annotated[bool, typer.Option("--stream", help="Write DIR/result.nc chunk by chunk while running "
+                                             "(bounded memory; an interrupted run leaves a valid file).")] = False,
         progress: Annotated[bool, typer.Option(help="Show a progress bar on long runs.")] = True) -> None:
     """Simulate a scenario; write DIR/result.nc and DIR/summary.json and print a summary table."""
     from .errors import CftlabError
 
     t_start = time.perf_counter()
     try:
-        sc = _load(scenario, set_)
+        sc = _load_or_generate(scenario, set_, generate)
         ov = {k: v for k, v in (("simulation.dt", dt), ("simulation.t_end", t_end),
-                                ("simulation.seed", seed)) if v is not None}
+                                ("simulation.seed", seed), ("simulation.backend", backend)) if v is not None}
         if ov:
             sc = sc.with_overrides(ov)
         sc.topology().check()
         from .simulation import simulate
 
-        res = simulate(sc, sc.simulation.seed, progress=progress)
+        out_dir = out if out is not None else Path("runs") / f"{sc.name}-seed{sc.simulation.seed}"
+        res = simulate(sc, sc.simulation.seed, progress=progress,
+                       stream_to=(out_dir / "result.nc") if stream else None)
     except CftlabError as exc:
+        if stream and (out_dir / "result.nc").exists():
+            _console(stderr=True).print(f"partial result (status and last_time inside): {out_dir / 'result.nc'}")
         _fail(str(exc), 3 if type(exc).__name__ == "SimulationDiverged" else 2)
     summ = res.summary()
-    out_dir = out if out is not None else Path("runs") / f"{sc.name}-seed{sc.simulation.seed}"
     summ["total_wall_time_s"] = time.perf_counter() - t_start
 
     def write_json(p: Path) -> None:
         p.write_text(json.dumps(summ, indent=2) + "\n")
 
-    _write_outputs(out_dir, {"result.nc": lambda p: res.ds.to_netcdf(p, engine="netcdf4"),
-                             "summary.json": write_json})
+    files: dict[str, Any] = {"summary.json": write_json}
+    if not stream:
+        files["result.nc"] = lambda p: res.ds.to_netcdf(p, engine="netcdf4")
+    _write_outputs(out_dir, files)
     con = _console()
     con.print(_summary_table(summ, f"cftlab run {sc.name} (seed {sc.simulation.seed}, {sc.simulation.integrator}, "
                                    f"dt = {sc.simulation.dt:g} s, t_end = {sc.simulation.t_end:g} s)"))
     con.print(f"wrote {out_dir / 'result.nc'} and {out_dir / 'summary.json'} "
               f"(total {time.perf_counter() - t_start:.1f} s)")
+    if figures:
+        _figures(res, out_dir / "figures", None, progress)
+
+
+def _figures(res, out: Path, baseline_path: Path | None, progress: bool, fig11: bool = True) -> None:
+    from .errors import CftlabError
+    from .plots import save_figures
+    from .results import Result
+    from .simulation import simulate
+
+    base = None
+    if fig11:
+        try:
+            if baseline_path is not None:
+                base = Result.load(baseline_path)
+            else:
+                _console(stderr=True).print("Fig. 11: simulating the ft-no-compensation companion run "
+                                            f"(same scenario, seed {res.seed})")
+                sc = res.scenario.with_overrides({"controller.kind": "ft-no-compensation"})
+                base = simulate(sc, res.seed, progress=progress)
+        except CftlabError as exc:
+            _fail(str(exc))
+    paths = save_figures(res, out, baseline=base)
+    _console().print(f"wrote {len(paths)} figure files to {out}")
+
+
+@app.command("figures")
+def figures_cmd(result: Annotated[Path, typer.Argument(help="A result.nc written by 'cftlab run'.")],
+                out: Annotated[Path, typer.Option(help="Directory for the PNG and PDF files.")] = Path("figures"),
+                baseline: Annotated[Path | None, typer.Option(help="result.nc of the ft-no-compensation run for "
+                                                              "Fig. 11 (default: simulate it).")] = None,
+                fig11: Annotated[bool, typer.Option(help="Produce Fig. 11 (needs the companion run).")] = True,
+                progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True) -> None:
+    """Regenerate the paper's Figs. 5-11 from a saved result (PNG and PDF)."""
+    from .errors import CftlabError
+    from .results import Result
+
+    try:
+        res = Result.load(result)
+    except CftlabError as exc:
+        _fail(str(exc))
+    _figures(res, out, baseline, progress, fig11)
 
 
 @app.command()
-def check(scenario: ScenarioArg, set_: SetOpt = None) -> None:
+def animate(result: Annotated[Path, typer.Argument(help="A result.nc written by 'cftlab run'.")],
+            out: Annotated[Path, typer.Option(help="Output file (.gif; an .mp4 is added where ffmpeg exists).")
+                           ] = Path("formation.gif"),
+            fps: Annotated[int, typer.Option(help="Frames per second.")] = 20,
+            frames: Annotated[int, typer.Option(help="Number of frames.")] = 150) -> None:
+    """Animate the formations moving, with the leaders and the formation outlines."""
+    from .errors import CftlabError
+    from .plots import animate as _animate
+    from .results import Result
+
+    if fps < 1 or frames < 2:
+        _fail(f"--fps = {fps}, --frames = {frames}: expected fps >= 1 and frames >= 2")
+    try:
+        res = Result.load(result)
+    except CftlabError as exc:
+        _fail(str(exc))
+    paths = _animate(res, out, fps=fps, frames=frames)
+    _console().print("wrote " + ", ".join(str(p) for p in paths))
+
+
+@app.command("compare")
+def compare_cmd(scenario: ScenarioArg = "paper",
+                controllers: Annotated[str, typer.Option(help="Comma-separated controller kinds.")] =
+                "hfna,ft-no-compensation,smc-sign,pd-consensus,ntsm",
+                seeds: Annotated[str, typer.Option(help="Seeds, e.g. 0-9 or 1,4,7.")] = "0-9",
+                record_every: Annotated[float, typer.Option(help="Recording period (s) for the metrics.")] = 0.002,
+                set_: SetOpt = None,
+                out: Annotated[Path, typer.Option(help="Output directory.")] = Path("runs/compare"),
+                progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True) -> None:
+    """Compare controllers over seeds (mean ± std): the measured version of the paper's Table 3."""
+    from rich.table import Table
+
+    from .compare import compare, parse_seeds, table_rows, write_compare
+    from .errors import CftlabError
+
+    try:
+        sc = _load(scenario, set_)
+        seed_list = parse_seeds(seeds)
+        ctr = [c.strip() for c in controllers.split(",") if c.strip()]
+        comp = compare(sc, ctr, seed_list, record_every=record_every, progress=progress)
+    except CftlabError as exc:
+        _fail(str(exc))
+    write_compare(comp, out)
+    t = Table(title=f"{sc.name}: mean ± std over seeds {seeds} ({len(seed_list)} runs per controller)",
+              header_style="bold")
+    t.add_column("metric")
+    for c in ctr:
+        t.add_column(c, justify="right")
+    for row in table_rows(comp):
+        t.add_row(*row)
+    con = _console()
+    con.print(t)
+    con.print(f"wrote {out}/compare.csv, compare_summary.csv, compare.png, compare.pdf")
+
+
+@app.command()
+def check(scenario: ScenarioArg = "paper", set_: SetOpt = None,
+          generate: Annotated[str | None, typer.Option(help="Check a generated network: n_clusters=K,"
+                                                       "robots_per_cluster=n[,seed=s].")] = None) -> None:
     """Validate a scenario and the graph assumptions (1-2) without simulating."""
     from rich.table import Table
 
     from .errors import CftlabError
 
     try:
-        sc = _load(scenario, set_)
+        sc = _load_or_generate(scenario, set_, generate)
         topo = sc.topology()
         rep = topo.check()
         model = sc.build(check_graph=False)

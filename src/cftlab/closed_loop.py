@@ -162,7 +162,7 @@ class ClosedLoop:
         # lumped uncertainty F_i (spec §5, eq. (3)) and the NN approximation error eps_i (Fig. 10)
         F = (self.nominal.matvec(H0, qdd) - self.plant.matvec(H, qdd) + (C0q - Cq) + (G0 - G)
              - dist - (sig.tau - psi))
-        nn = self.controller.rbf.output(K, sig.phi)
+        nn = sig.nn
         signals = {
             "s": sig.s, "e_hat": sig.e_hat, "ed_hat": sig.ed_hat, "tau": sig.tau, "tau1": sig.tau1,
             "tau2": sig.tau2, "psi": psi, "qdd": qdd, "F": F, "eps": F - nn,

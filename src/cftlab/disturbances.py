@@ -34,6 +34,10 @@ class SinusoidalDisturbance:
     def __call__(self, t: float) -> NDArray[np.float64]:
         return self.amplitude * np.cos(self.omega * t + self.phase)
 
+    def many(self, ts: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``d(t)`` at many times, shape (T, d)."""
+        return self.amplitude * np.cos(np.asarray(ts, float)[:, None] * self.omega + self.phase)
+
     def bound(self) -> float:
         return float(np.linalg.norm(self.amplitude))
 
@@ -46,6 +50,9 @@ class NoDisturbance:
 
     def __call__(self, t: float) -> NDArray[np.float64]:
         return np.zeros(self.dim)
+
+    def many(self, ts: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.zeros((len(ts), self.dim))
 
     def bound(self) -> float:
         return 0.0

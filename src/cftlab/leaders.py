@@ -196,5 +196,22 @@ class LeaderSet:
             return out
         return np.stack(self.state(t), axis=1)
 
+    def gamma_many(self, ts: NDArray[np.float64]) -> NDArray[np.float64]:
+        """:meth:`gamma` at many times, shape ``(T, K, 3, d)`` (vectorised for circles)."""
+        ts = np.asarray(ts, dtype=float)
+        if not self._circles:
+            return np.stack([self.gamma(float(t)) for t in ts])
+        th = ts[:, None] * self._w + self._ph          # (T, K)
+        c, s = np.cos(th), np.sin(th)
+        R, w = self._R[:, 0], self._w
+        out = np.empty((len(ts), len(self.leaders), 3, 2))
+        out[:, :, 0, 0] = self._c[:, 0] + R * c
+        out[:, :, 0, 1] = self._c[:, 1] + R * s
+        out[:, :, 1, 0] = -(R * w) * s
+        out[:, :, 1, 1] = (R * w) * c
+        out[:, :, 2, 0] = -(R * w) * w * c
+        out[:, :, 2, 1] = -(R * w) * w * s
+        return out
+
     def acceleration_bounds(self, t_end: float | None = None) -> NDArray[np.float64]:
         return np.array([ld.acceleration_bound(t_end) for ld in self.leaders])

@@ -75,3 +75,37 @@ def summary(ds: xr.Dataset, observer_tol: float = 1e-2, band: float = 0.1, fine_
         "final_varpi_max": float(ds["varpi"].isel(time=-1).max()),
     }
     return {k: _clean(v) for k, v in out.items()}
+
+
+def comparison_metrics(ds: xr.Dataset, band: float = 0.1, after: float = 5.0,
+                       observer_tol: float = 1e-2) -> dict[str, Any]:
+    r"""The measured version of the paper's Table 3 for one run.
+
+    * ``tracking_time``: entry into ±band (stays until the end);
+    * ``final_error``: max |e_i| at the end;
+    * ``rms_error_after``: RMS of all e_i over t >= ``after``;
+    * ``peak_torque``: max |tau|;
+    * ``control_energy``: :math:`\int_0^T\sum_i\|\tau_i\|^2dt` (trapezoid on the recorded samples);
+    * ``chattering``: total variation of tau per second per robot after ``after``,
+      :math:`\frac{1}{N(T-t_a)}\sum_{t_k\ge t_a}\sum_{i,j}|\tau_{ij}(t_{k+1})-\tau_{ij}(t_k)|` (on the recorded
+      samples, so it depends on ``record_every``);
+    * ``observer_time``: observer convergence time at ``observer_tol``.
+    """
+    t = ds["time"].values
+    tau = ds["tau"].values
+    e = ds["e"].values
+    late = t >= after
+    N = tau.shape[1]
+    span = t[-1] - max(after, t[0])
+    energy = float(np.trapezoid((tau**2).sum(axis=(1, 2)), t))
+    tv = np.abs(np.diff(tau[late], axis=0)).sum() if late.sum() > 1 else np.nan
+    out = {
+        "tracking_time": tracking_time(ds, band),
+        "final_error": float(np.abs(e[-1]).max()),
+        "rms_error_after": float(np.sqrt(np.mean(e[late] ** 2))) if late.any() else None,
+        "peak_torque": float(np.abs(tau).max()),
+        "control_energy": energy,
+        "chattering": float(tv / (N * span)) if span > 0 else None,
+        "observer_time": observer_convergence_time(ds, observer_tol),
+    }
+    return {k: _clean(v) for k, v in out.items()}

@@ -38,6 +38,7 @@ class SimulationCfg(_Model):
     integrator: Literal["rk4", "heun", "euler"] = "rk4"
     record_every: PosFloat = 0.01
     seed: Annotated[int, Field(ge=0)] = 0
+    backend: Literal["auto", "numpy", "numba"] = "auto"
 
 
 class GraphCfg(_Model):
@@ -136,8 +137,21 @@ class RBFCfg(_Model):
     form: Literal["half", "full"] = "half"
 
 
+class PDCfg(_Model):
+    kp: PosFloat = 100.0
+    kd: PosFloat = 20.0
+
+
+class NTSMCfg(_Model):
+    gamma: PosFloat = 1.0
+    p: PosInt = 9
+    q: PosInt = 7
+    k: NonNegFloat = 5.0
+
+
 class ControllerCfg(_Model):
-    kind: Literal["hfna", "ft-no-compensation"] = "hfna"
+    # hfna (the paper) or a comparison controller of cftlab.control.baselines
+    kind: Literal["hfna", "ft-no-compensation", "smc-sign", "pd-consensus", "ntsm"] = "hfna"
     sigma0: PosFloat = 1.0
     eta0: PosFloat = 1.0
     sigma4: PosFloat = 1.0
@@ -153,6 +167,8 @@ class ControllerCfg(_Model):
     boundary_layer: PosFloat = 0.05
     leakage: NonNegFloat = 0.0
     rbf: RBFCfg = Field(default_factory=RBFCfg)
+    pd: PDCfg = Field(default_factory=PDCfg)
+    ntsm: NTSMCfg = Field(default_factory=NTSMCfg)
 
 
 class InitialCfg(_Model):
@@ -288,7 +304,6 @@ class Scenario(_Model):
         """Assemble the :class:`~cftlab.closed_loop.ClosedLoop` (graph checked unless ``check_graph=False``)."""
         from .actuators import Deadzone, NoDeadzone, Saturation
         from .closed_loop import ClosedLoop
-        from .control.hfna import HFNAController
         from .control.rbf import RBFNetwork
         from .disturbances import NoDisturbance, SinusoidalDisturbance
         from .leaders import LeaderSet
@@ -317,12 +332,30 @@ class Scenario(_Model):
         c = self.controller
         rbf = RBFNetwork.diagonal_grid(c.rbf.n_neurons, 4, c.rbf.center_range[0], c.rbf.center_range[1],
                                        c.rbf.width, c.rbf.form)
-        ctrl = HFNAController(sigma0=c.sigma0, eta0=c.eta0, sigma4=c.sigma4, eta4=c.eta4, m3=c.m3, n3=c.n3,
-                              m4=c.m4, n4=c.n4, beta=np.asarray(c.beta, float), alpha1=c.alpha1,
-                              alpha2=c.alpha2, rbf=rbf, sign=c.sign, boundary_layer=c.boundary_layer,
-                              leakage=c.leakage, compensation=(c.kind == "hfna"))
+        ctrl = self._controller(rbf)
         return ClosedLoop(topo, leaders, arms[0], arms[1], np.asarray(self.formation.offsets, float),
                           obs, ctrl, act, dist)
+
+    def _controller(self, rbf):
+        from .control.baselines import NTSMController, PDController
+        from .control.hfna import HFNAController
+
+        c = self.controller
+        if c.kind == "pd-consensus":
+            return PDController(c.pd.kp, c.pd.kd, rbf=rbf)
+        if c.kind == "ntsm":
+            if isinstance(c.beta, list):
+                raise ScenarioError("controller.beta", "the ntsm baseline takes one beta for all robots")
+            try:
+                return NTSMController(c.ntsm.gamma, c.ntsm.p, c.ntsm.q, c.ntsm.k, float(c.beta), c.sign,
+                                      c.boundary_layer, rbf=rbf)
+            except ConfigError as exc:
+                raise ScenarioError("controller.ntsm", str(exc)) from None
+        return HFNAController(sigma0=c.sigma0, eta0=c.eta0, sigma4=c.sigma4, eta4=c.eta4, m3=c.m3, n3=c.n3,
+                              m4=c.m4, n4=c.n4, beta=np.asarray(c.beta, float), alpha1=c.alpha1,
+                              alpha2=c.alpha2, rbf=rbf, sign="sign" if c.kind == "smc-sign" else c.sign,
+                              boundary_layer=c.boundary_layer, leakage=c.leakage,
+                              compensation=c.kind in ("hfna", "smc-sign"))
 
     def sample_initial(self, seed: int | np.random.SeedSequence) -> tuple[np.ndarray, np.ndarray]:
         """``(q0, qd0)`` drawn uniformly from ``initial.q`` and ``initial.qd`` (q first, then qd)."""

@@ -180,7 +180,7 @@ def plot_study(study: dict[str, Any], out_png: str | Path | None = None):
     div = [r for r in study["rows"] if r["status"] == "diverged"]
     if div:
         ax.scatter([r["magnitude"] for r in div], [study["t_end"]] * len(div), marker="x", color="r",
-                   label=f"diverged ({len(div)})")
+                   label=f"diverged ({len(div)}, drawn at t_end)")
     ax.set_xscale("log")
     ax.set_xlabel("initial error magnitude $\\|e_i(0)\\|, \\|\\tilde\\xi_i(0)\\|$ (rad, rad/s)")
     ax.set_ylabel("settling time (s)")

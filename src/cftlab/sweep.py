@@ -212,6 +212,8 @@ def run_sweep(scenario: Any, samples: int, seed: int, out: str | os.PathLike[str
         sc.with_overrides(p) if p else sc
     out = Path(out)
     (out / "samples").mkdir(parents=True, exist_ok=True)
+    for stale in (out / "samples").glob(".tmp-*"):  # left by a process killed while writing
+        stale.unlink(missing_ok=True)
     man_path = out / "sweep.json"
     man = plan.manifest()
     if man_path.exists():
