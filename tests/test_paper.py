@@ -71,3 +71,11 @@ def test_settle_time_definition():
     assert settle_time(t, np.array([5, 3, 0.5, 2, 0.5, 0.1]), 1.0) == 4.0
     assert settle_time(t, np.zeros(6), 1.0) == 0.0
     assert settle_time(t, np.array([0, 0, 0, 0, 0, 2.0]), 1.0) is None
+
+
+def test_numpy_reference_path_meets_the_claims(paper):
+    """The pure-numpy reference path (seed 0, full horizon) meets the same headline claims."""
+    s = cft.simulate(paper, seed=0, backend="numpy", progress=False).summary()
+    assert s["observer_time_x"] <= 0.5 and s["observer_time_v"] <= 0.5
+    assert s["tracking_time"] is not None and s["tracking_time"] <= 4.5
+    assert s["final_max_abs_e"] <= 0.02

@@ -148,3 +148,11 @@ def test_sliding_vector_closed_form():
     e0 = np.array([[0.5, -0.2]])
     ed0 = -(np.sign(e0) * np.abs(e0) ** 1.8 + np.sign(e0) * np.abs(e0) ** (7 / 9))
     np.testing.assert_allclose(c.sliding(e0, ed0)[0], 0.0, atol=1e-12)
+
+
+def test_rbf_input_size_must_match_joints():
+    ctrl = HFNAController(rbf=RBFNetwork.diagonal_grid(10, 3))
+    with pytest.raises(ConfigError, match="input size 3 != 2\\*d = 4"):
+        ctrl.check_dims(10, 2)
+    with pytest.raises(ConfigError, match="beta"):
+        HFNAController(beta=[50.0, 40.0]).check_dims(10, 2)

@@ -55,7 +55,7 @@ def compare(scenario: Any, controllers: Sequence[str], seeds: Sequence[int], rec
     from .control.baselines import CONTROLLER_KINDS
     from .metrics import comparison_metrics
     from .scenario import load_scenario
-    from .simulation import simulate_batch_tolerant
+    from .simulation import StepBar, simulate_batch_tolerant
 
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     for c in controllers:
@@ -64,14 +64,7 @@ def compare(scenario: Any, controllers: Sequence[str], seeds: Sequence[int], rec
     over = {"simulation.record_every": record_every} if record_every else {}
     rows: list[dict[str, Any]] = []
     results: dict[str, dict[int, Any]] = {}
-    bar = None
-    if progress:
-        from rich.progress import Progress
-
-        bar = Progress()
-        bar.start()
-        task = bar.add_task("compare (controllers)", total=len(controllers))
-    try:
+    with StepBar("compare (controllers)", len(controllers), progress) as bar:
         for c in controllers:
             sc_c = sc.with_overrides({"controller.kind": c, **over})
             res = simulate_batch_tolerant(sc_c, seeds, progress=False)
@@ -83,11 +76,7 @@ def compare(scenario: Any, controllers: Sequence[str], seeds: Sequence[int], rec
                 else:
                     rows.append({"controller": c, "seed": int(s), "status": "ok", "error": "",
                                  **comparison_metrics(r.ds)})
-            if bar:
-                bar.advance(task)
-    finally:
-        if bar:
-            bar.stop()
+            bar.advance()
     summary = {}
     for c in controllers:
         rc = [r for r in rows if r["controller"] == c and r["status"] == "ok"]

@@ -148,6 +148,31 @@ class _Progress:
             self.bar.stop()
 
 
+class StepBar:
+    """A rich bar over discrete work items (controllers, magnitudes, ...); a no-op when disabled."""
+
+    def __init__(self, description: str, total: int, enabled: bool) -> None:
+        self.bar = None
+        if enabled:
+            from rich.console import Console
+            from rich.progress import Progress
+
+            self.bar = Progress(console=Console(stderr=True))
+            self.bar.start()
+            self.task = self.bar.add_task(description, total=total)
+
+    def advance(self) -> None:
+        if self.bar is not None:
+            self.bar.advance(self.task)
+
+    def __enter__(self) -> StepBar:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+
+
 def _resolve(scenario: Scenario | str, overrides: dict[str, Any]) -> Scenario:
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     ov = {k: v for k, v in overrides.items() if v is not None}

@@ -71,6 +71,7 @@ def fixed_time_study(scenario: Any, ks: Sequence[float] = (-2, -1, 0, 1, 2, 3), 
     """Run the study; returns ``{"rows": [...], "per_magnitude": [...], "bounds": {...}, "verdict": str}``."""
     from .bounds import paper_times
     from .scenario import load_scenario
+    from .simulation import StepBar
     from .sweep import sample_seeds
 
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
@@ -78,14 +79,7 @@ def fixed_time_study(scenario: Any, ks: Sequence[float] = (-2, -1, 0, 1, 2, 3), 
     seeds_all = sample_seeds(seed, samples * len(ks))
     jobs = [(toml_text, float(k), seeds_all[i * samples:(i + 1) * samples], observer_tol) for i, k in enumerate(ks)]
     rows: list[dict[str, Any]] = []
-    bar = None
-    if progress:
-        from rich.progress import Progress
-
-        bar = Progress()
-        bar.start()
-        task = bar.add_task("fixed-time study (magnitudes)", total=len(jobs))
-    try:
+    with StepBar("fixed-time study (magnitudes)", len(jobs), progress) as bar:
         if workers > 1 and len(jobs) > 1:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor
@@ -93,16 +87,11 @@ def fixed_time_study(scenario: Any, ks: Sequence[float] = (-2, -1, 0, 1, 2, 3), 
             with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
                 for part in pool.map(_one_magnitude, *zip(*jobs, strict=True)):
                     rows.extend(part)
-                    if bar:
-                        bar.advance(task)
+                    bar.advance()
         else:
             for j in jobs:
                 rows.extend(_one_magnitude(*j))
-                if bar:
-                    bar.advance(task)
-    finally:
-        if bar:
-            bar.stop()
+                bar.advance()
     bounds = paper_times(sc)
     per = []
     for k in ks:

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from ..errors import ConfigError
 from ..powers import OddPower, smooth_sign
-from .hfna import LocalSignals
+from .hfna import LocalSignals, check_rbf_input
 from .rbf import RBFNetwork
 
 __all__ = ["BASELINES", "CONTROLLER_KINDS", "NTSMController", "PDController"]
@@ -50,8 +50,7 @@ class _NoAdaptation:
         return self.rbf.n_neurons
 
     def check_dims(self, n_robots: int, dof: int) -> None:
-        if self.rbf.n_inputs != 2 * dof:
-            raise ConfigError(f"controller.rbf: input size {self.rbf.n_inputs} != 2*d = {2 * dof}")
+        check_rbf_input(self.rbf, dof)
 
     def adaptation(self, sig: LocalSignals, K: Arr, varpi: Arr) -> tuple[Arr, Arr]:
         return np.zeros_like(K), np.zeros_like(varpi)

@@ -49,6 +49,12 @@ class LocalSignals:
     nn: Arr       # K_hat^T phi
 
 
+def check_rbf_input(rbf: RBFNetwork, dof: int) -> None:
+    """The NN input is z = col(q, qd): the RBF network must take 2 d inputs."""
+    if rbf.n_inputs != 2 * dof:
+        raise ConfigError(f"controller.rbf: input size {rbf.n_inputs} != 2*d = {2 * dof} (z = col(q, qd))")
+
+
 def _odd_int(name: str, v: object) -> int:
     if isinstance(v, bool) or not isinstance(v, int | float) or float(v) != int(v) or int(v) < 1 or int(v) % 2 == 0:
         raise ConfigError(f"controller.{name} = {v!r}: expected a positive odd integer (paper, Lemma 1)")
@@ -136,8 +142,7 @@ class HFNAController:
 
     def check_dims(self, n_robots: int, dof: int) -> None:
         """Raise if the RBF input size or the per-robot ``beta`` do not fit N robots with d joints."""
-        if self.rbf.n_inputs != 2 * dof:
-            raise ConfigError(f"controller.rbf: input size {self.rbf.n_inputs} != 2*d = {2 * dof} (z = col(q, qd))")
+        check_rbf_input(self.rbf, dof)
         if self.beta.ndim and self.beta.shape != (n_robots,):
             raise ConfigError(f"controller.beta: expected a scalar or {n_robots} values, got {self.beta.shape}")
 
