@@ -155,3 +155,19 @@ def test_benchmark_short_mode_runs(tmp_path):
     rows = json.loads((tmp_path / "b.json").read_text())
     fast = next(r for r in rows if r["name"] == "paper-numba")
     assert fast["speedup_vs_numpy"] > 1.0
+
+
+def test_cli_stream_and_generate(tmp_path):
+    from typer.testing import CliRunner
+
+    from cftlab.cli import app
+
+    out = tmp_path / "g"
+    r = CliRunner().invoke(app, ["run", "--generate", "n_clusters=2,robots_per_cluster=3,seed=1", "--t-end", "0.2",
+                                 "--stream", "--out", str(out), "--no-progress"])
+    assert r.exit_code == 0, r.output
+    res = cft.Result.load(out / "result.nc")
+    assert res.ds.attrs["status"] == "complete" and res.ds.sizes["robot"] == 6
+    assert res.ds.attrs["scenario_name"] == "generated-2x3-seed1"
+    r = CliRunner().invoke(app, ["run", "--generate", "n_clusters=2", "--out", str(tmp_path / "x")])
+    assert r.exit_code == 2 and "robots_per_cluster is required" in r.output

@@ -124,6 +124,7 @@ def run(scenario: ScenarioArg = "paper",
     from .errors import CftlabError
 
     t_start = time.perf_counter()
+    out_dir: Path | None = None
     try:
         sc = _load_or_generate(scenario, set_, generate)
         ov = {k: v for k, v in (("simulation.dt", dt), ("simulation.t_end", t_end),
@@ -137,7 +138,7 @@ def run(scenario: ScenarioArg = "paper",
         res = simulate(sc, sc.simulation.seed, progress=progress,
                        stream_to=(out_dir / "result.nc") if stream else None)
     except CftlabError as exc:
-        if stream and (out_dir / "result.nc").exists():
+        if stream and out_dir is not None and (out_dir / "result.nc").exists():
             _console(stderr=True).print(f"partial result (status and last_time inside): {out_dir / 'result.nc'}")
         _fail(str(exc), 3 if type(exc).__name__ == "SimulationDiverged" else 2)
     summ = res.summary()
