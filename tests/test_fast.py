@@ -134,6 +134,7 @@ def test_streamed_run_interrupted_leaves_valid_file(paper, tmp_path):
 def test_streamed_run_complete_and_diverged(paper, tmp_path):
     r = cft.simulate(paper, 0, t_end=0.25, progress=False, stream_to=tmp_path / "ok.nc", chunk_records=7)
     assert r.ds.attrs["status"] == "complete" and r.ds.sizes["time"] == 26
+    assert not r.ds["Khat"].variable._in_memory  # read lazily from the file: memory stays bounded
     ref = cft.simulate(paper, 0, t_end=0.25, progress=False)
     np.testing.assert_allclose(r.ds["tau"].values, ref.ds["tau"].values, atol=1e-12)
     sc = paper.with_overrides({"observer.sigma": [5000.0, 5000.0, 5000.0]})

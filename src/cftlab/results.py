@@ -86,14 +86,21 @@ class Result:
         return path
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> Result:
-        """Read a result written by :meth:`save` (fully loaded into memory, file closed)."""
+    def load(cls, path: str | os.PathLike[str], lazy: bool = False) -> Result:
+        """Read a result written by :meth:`save` or by a streamed run.
+
+        ``lazy=False`` loads everything into memory and closes the file; ``lazy=True`` keeps the file
+        open and reads variables on access (bounded memory for large streamed runs).
+        """
         path = Path(path)
         if not path.is_file():
             raise ResultError(f"result file {str(path)!r} does not exist")
         try:
-            with xr.open_dataset(path, engine="netcdf4") as ds:
-                ds = ds.load()
+            if lazy:
+                ds = xr.open_dataset(path, engine="netcdf4")
+            else:
+                with xr.open_dataset(path, engine="netcdf4") as ds:
+                    ds = ds.load()
         except (OSError, ValueError) as exc:
             raise ResultError(f"result file {str(path)!r} is not a readable NetCDF file ({exc})") from None
         if ds.attrs.get("format") != FORMAT:

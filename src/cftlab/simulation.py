@@ -204,7 +204,8 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
     stream_to : path, optional
         Write the result to this NetCDF file chunk by chunk while integrating (single seed only):
         memory stays bounded, and an interrupted run leaves a valid file whose ``status`` attribute
-        says ``interrupted`` or ``diverged`` and whose ``last_time`` is the last recorded time.
+        says ``interrupted`` or ``diverged`` and whose ``last_time`` is the last recorded time. The
+        returned Result reads the file lazily.
     chunk_records : int, optional
         Recorded points per chunk (default 100, or fewer for large networks).
 
@@ -274,8 +275,8 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
         if writer is not None:
             writer.close(status, _time.perf_counter() - t0)
     wall = _time.perf_counter() - t0
-    if writer is not None:
-        return [Result.load(writer.path)]
+    if writer is not None:  # read lazily: the point of streaming is bounded memory
+        return [Result.load(writer.path, lazy=True)]
     if len(rec):
         parts.append(rec.buffers())
     ts = np.concatenate([p[0] for p in parts])
