@@ -272,6 +272,16 @@ def run(X, k0, nsteps, stride, method, dt, REC, N, m, indptr, indices, data, b, 
     k4 = np.empty_like(X)
     tmp = np.empty_like(X)
     sig = np.empty((B, 1, 20))
+    # flat views: the stage updates are plain (vectorisable) loops over B*n numbers
+    Xf = X.reshape(-1)
+    k1f = k1.reshape(-1)
+    k2f = k2.reshape(-1)
+    k3f = k3.reshape(-1)
+    k4f = k4.reshape(-1)
+    tf = tmp.reshape(-1)
+    M = B * n
+    h2 = 0.5 * dt
+    h6 = dt / 6.0
     r = 0
     for st in range(nsteps):
         kk = k0 + st
@@ -279,52 +289,40 @@ def run(X, k0, nsteps, stride, method, dt, REC, N, m, indptr, indices, data, b, 
         if method == 0:
             rhs_all(X, k1, sig, False, N, m, indptr, indices, data, b, cl, off, lt, ln, g, GAM[h0], DIST[h0],
                     obs, cp, centers, inv, beta, dz)
-            for s in range(B):
-                for j in range(n):
-                    tmp[s, j] = X[s, j] + 0.5 * dt * k1[s, j]
+            for j in range(M):
+                tf[j] = Xf[j] + h2 * k1f[j]
             rhs_all(tmp, k2, sig, False, N, m, indptr, indices, data, b, cl, off, lt, ln, g, GAM[h0 + 1],
                     DIST[h0 + 1], obs, cp, centers, inv, beta, dz)
-            for s in range(B):
-                for j in range(n):
-                    tmp[s, j] = X[s, j] + 0.5 * dt * k2[s, j]
+            for j in range(M):
+                tf[j] = Xf[j] + h2 * k2f[j]
             rhs_all(tmp, k3, sig, False, N, m, indptr, indices, data, b, cl, off, lt, ln, g, GAM[h0 + 1],
                     DIST[h0 + 1], obs, cp, centers, inv, beta, dz)
-            for s in range(B):
-                for j in range(n):
-                    tmp[s, j] = X[s, j] + dt * k3[s, j]
+            for j in range(M):
+                tf[j] = Xf[j] + dt * k3f[j]
             rhs_all(tmp, k4, sig, False, N, m, indptr, indices, data, b, cl, off, lt, ln, g, GAM[h0 + 2],
                     DIST[h0 + 2], obs, cp, centers, inv, beta, dz)
-            for s in range(B):
-                for j in range(n):
-                    X[s, j] = X[s, j] + (dt / 6.0) * (k1[s, j] + 2.0 * k2[s, j] + 2.0 * k3[s, j] + k4[s, j])
+            for j in range(M):
+                Xf[j] = Xf[j] + h6 * (k1f[j] + 2.0 * k2f[j] + 2.0 * k3f[j] + k4f[j])
         elif method == 1:
             rhs_all(X, k1, sig, False, N, m, indptr, indices, data, b, cl, off, lt, ln, g, GAM[h0], DIST[h0],
                     obs, cp, centers, inv, beta, dz)
-            for s in range(B):
-                for j in range(n):
-                    tmp[s, j] = X[s, j] + dt * k1[s, j]
+            for j in range(M):
+                tf[j] = Xf[j] + dt * k1f[j]
             rhs_all(tmp, k2, sig, False, N, m, indptr, indices, data, b, cl, off, lt, ln, g, GAM[h0 + 2],
                     DIST[h0 + 2], obs, cp, centers, inv, beta, dz)
-            for s in range(B):
-                for j in range(n):
-                    X[s, j] = X[s, j] + (dt / 2.0) * (k1[s, j] + k2[s, j])
+            for j in range(M):
+                Xf[j] = Xf[j] + (dt / 2.0) * (k1f[j] + k2f[j])
         else:
             rhs_all(X, k1, sig, False, N, m, indptr, indices, data, b, cl, off, lt, ln, g, GAM[h0], DIST[h0],
                     obs, cp, centers, inv, beta, dz)
-            for s in range(B):
-                for j in range(n):
-                    X[s, j] = X[s, j] + dt * k1[s, j]
-        ok = True
-        for s in range(B):
-            for j in range(n):
-                if not math.isfinite(X[s, j]):
-                    ok = False
-        if not ok:
+            for j in range(M):
+                Xf[j] = Xf[j] + dt * k1f[j]
+        acc = 0.0
+        for j in range(M):  # a NaN or Inf anywhere makes the sum non-finite
+            acc += Xf[j] * 0.0
+        if acc != 0.0 or not math.isfinite(acc):
             return kk + 1
         if (kk + 1) % stride == 0:
-            for s in range(B):
-                for j in range(n):
-                    REC[r, s, j] = X[s, j]
+            REC[r] = X
             r += 1
     return -1
-
