@@ -60,6 +60,20 @@ def deadzone(tau, dz):
         out = -dz[9]
     return out
 
+@ijit
+def arm_terms(lam, i, g, c1, c2, s2, c12, qd1, qd2):
+    """Two-link arm of spec §9.1 in the lambda parameters of robot i: (H11, H12, H22, (C qd)_1, (C qd)_2, G1, G2)."""
+    h11 = lam[i, 0] + 2.0 * lam[i, 1] * c2
+    h12 = lam[i, 2] + lam[i, 1] * c2
+    h22 = lam[i, 2]
+    hs = lam[i, 1] * s2
+    cq1 = -hs * qd2 * (2.0 * qd1 + qd2)
+    cq2 = hs * qd1 * qd1
+    g2 = g * lam[i, 4] * c12
+    g1 = g * lam[i, 3] * c1 + g2
+    return h11, h12, h22, cq1, cq2, g1, g2
+
+
 @jit
 def robot(x, dx, sig, want, i, N, m, indptr, indices, data, b, cl, off, lt, ln, g, gam, dist,
           obs, cp, centers, inv, beta, dz):
@@ -102,14 +116,7 @@ def robot(x, dx, sig, want, i, N, m, indptr, indices, data, b, cl, off, lt, ln, 
     s2 = math.sin(q2)
     c1 = math.cos(q1)
     c12 = math.cos(q1 + q2)
-    n11 = ln[i, 0] + 2.0 * ln[i, 1] * c2
-    n12 = ln[i, 2] + ln[i, 1] * c2
-    n22 = ln[i, 2]
-    hs = ln[i, 1] * s2
-    C0q1 = -hs * qd2 * (2.0 * qd1 + qd2)
-    C0q2 = hs * qd1 * qd1
-    G02 = g * ln[i, 4] * c12
-    G01 = g * ln[i, 3] * c1 + G02
+    n11, n12, n22, C0q1, C0q2, G01, G02 = arm_terms(ln, i, g, c1, c2, s2, c12, qd1, qd2)
     # --- local errors
     e1 = q1 - off[i, 0] - xh1
     e2 = q2 - off[i, 1] - xh2
@@ -200,14 +207,7 @@ def robot(x, dx, sig, want, i, N, m, indptr, indices, data, b, cl, off, lt, ln, 
     psi1 = deadzone(tau1, dz)
     psi2 = deadzone(tau2, dz)
     # --- true plant, eq. (2)
-    h11 = lt[i, 0] + 2.0 * lt[i, 1] * c2
-    h12 = lt[i, 2] + lt[i, 1] * c2
-    h22 = lt[i, 2]
-    hst = lt[i, 1] * s2
-    Cq1 = -hst * qd2 * (2.0 * qd1 + qd2)
-    Cq2 = hst * qd1 * qd1
-    Gt2 = g * lt[i, 4] * c12
-    Gt1 = g * lt[i, 3] * c1 + Gt2
+    h11, h12, h22, Cq1, Cq2, Gt1, Gt2 = arm_terms(lt, i, g, c1, c2, s2, c12, qd1, qd2)
     r1 = psi1 - Cq1 - Gt1 - dist[0]
     r2 = psi2 - Cq2 - Gt2 - dist[1]
     inv_det = 1.0 / (h11 * h22 - h12 * h12)

@@ -72,6 +72,17 @@ def _per_robot(ax, res, var: str, axis: int, ylabel: str, title: str, legend: bo
         ax.legend(ncol=2)
 
 
+def _per_axis_figure(res, var: str, ylabel: str, title: str):
+    """One panel per joint axis of ``var`` for every robot; ``ylabel`` is formatted with ``a`` (1-based)."""
+    plt = _plt()
+    with style():
+        fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), constrained_layout=True)
+        for a, ax in enumerate(axes):
+            _per_robot(ax, res, var, a, ylabel.format(a=a + 1), f"({'ab'[a]}) axis {a + 1}", legend=a == 1)
+        fig.suptitle(title)
+    return fig
+
+
 def fig5(res, times: Sequence[float] | None = None):
     """Fig. 5: paths of all robots (q_i1, q_i2) and of the leaders + r, with the formations at several times."""
     plt = _plt()
@@ -132,32 +143,22 @@ def fig7(res, band: float = 0.1):
     """Fig. 7: e_i zoomed on the ±band, with the time of entry marked."""
     from .metrics import tracking_time
 
-    plt = _plt()
     t_in = tracking_time(res.ds, band)
+    fig = _per_axis_figure(res, "e", "$e_{{i,{a}}}$ (rad)", f"Fig. 7: tracking errors within ±{band:g}")
     with style():
-        fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), constrained_layout=True)
-        for a, ax in enumerate(axes):
-            _per_robot(ax, res, "e", a, f"$e_{{i,{a + 1}}}$ (rad)", f"({'ab'[a]}) axis {a + 1}", legend=a == 1)
+        for ax in fig.get_axes():
             ax.axhspan(-band, band, color="0.85", zorder=0)
             ax.set_ylim(-3 * band, 3 * band)
             if t_in is not None:
                 ax.axvline(t_in, color="k", ls="--", lw=0.9)
                 ax.annotate(f"all $|e_i|<{band:g}$ from t = {t_in:.2f} s", (t_in, 2.4 * band), fontsize=7,
                             xytext=(4, 0), textcoords="offset points")
-        fig.suptitle(f"Fig. 7: tracking errors within ±{band:g}")
     return fig
 
 
 def fig8(res):
     """Fig. 8: velocity tracking errors ė_i = q̇_i − v_{0,k}."""
-    plt = _plt()
-    with style():
-        fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), constrained_layout=True)
-        for a, ax in enumerate(axes):
-            _per_robot(ax, res, "ed", a, f"$\\dot e_{{i,{a + 1}}}$ (rad/s)", f"({'ab'[a]}) axis {a + 1}",
-                       legend=a == 1)
-        fig.suptitle("Fig. 8: velocity tracking errors")
-    return fig
+    return _per_axis_figure(res, "ed", "$\\dot e_{{i,{a}}}$ (rad/s)", "Fig. 8: velocity tracking errors")
 
 
 def fig9(res):
@@ -185,14 +186,8 @@ def fig9(res):
 
 def fig10(res):
     """Fig. 10: NN approximation error ε_i = F_i − K̂_iᵀφ_i."""
-    plt = _plt()
-    with style():
-        fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), constrained_layout=True)
-        for a, ax in enumerate(axes):
-            _per_robot(ax, res, "eps", a, f"$\\varepsilon_{{i,{a + 1}}}$ (N m)", f"({'ab'[a]}) axis {a + 1}",
-                       legend=a == 1)
-        fig.suptitle("Fig. 10: RBF approximation error of the lumped uncertainty")
-    return fig
+    return _per_axis_figure(res, "eps", "$\\varepsilon_{{i,{a}}}$ (N m)",
+                            "Fig. 10: RBF approximation error of the lumped uncertainty")
 
 
 def fig11(res_comp, res_nocomp, robot: int = 0):
