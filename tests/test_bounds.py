@@ -7,7 +7,6 @@ from hypothesis import strategies as st
 
 from cftlab import bounds as B
 from cftlab.errors import ConfigError
-from cftlab.integrate import integrate
 
 
 def test_known_values():
@@ -58,7 +57,11 @@ def test_simulated_scalar_system_settles_before_exact_bound():
     x0 = np.array([1e2, 1e3, 1e4, 1e5, 1e6])
     tstar = B.settling_time(sigma, eta, p, q, "exact")
     f = lambda t, x: -sigma * np.sign(x) * np.abs(x) ** p - eta * np.sign(x) * np.abs(x) ** q  # noqa: E731
-    ts, xs = integrate(f, x0, 3.5, 1e-4, record_every=1e-3)
+    from scipy.integrate import solve_ivp
+
+    ts = np.arange(0.0, 3.5 + 5e-4, 1e-3)
+    sol = solve_ivp(f, (0.0, 3.5), x0, method="LSODA", t_eval=ts, rtol=1e-10, atol=1e-12)
+    xs = sol.y.T
     for j, x in enumerate(x0):
         settled = ts[np.argmax(np.abs(xs[:, j]) < 1e-6)]
         assert np.abs(xs[ts >= settled, j]).max() < 1e-6

@@ -33,7 +33,7 @@ def test_headline_claims(paper_runs, k):
     assert s["tracking_time"] is not None and s["tracking_time"] <= 4.5
     assert s["final_max_abs_e"] <= 0.02
     # the adaptive laws stay bounded
-    assert float(ds["varpi"].max()) < 10 and np.abs(ds["Khat"].values).max() < 10
+    assert float(ds["varpi"].max()) < 10 and float(ds["Khat_norm"].max()) < 10
 
 
 def test_seeds_differ(paper_runs):
@@ -71,11 +71,3 @@ def test_settle_time_definition():
     assert settle_time(t, np.array([5, 3, 0.5, 2, 0.5, 0.1]), 1.0) == 4.0
     assert settle_time(t, np.zeros(6), 1.0) == 0.0
     assert settle_time(t, np.array([0, 0, 0, 0, 0, 2.0]), 1.0) is None
-
-
-def test_numpy_reference_path_meets_the_claims(paper):
-    """The pure-numpy reference path (seed 0, full horizon) meets the same headline claims."""
-    s = cft.simulate(paper, seed=0, backend="numpy", progress=False).summary()
-    assert s["observer_time_x"] <= 0.5 and s["observer_time_v"] <= 0.5
-    assert s["tracking_time"] is not None and s["tracking_time"] <= 4.5
-    assert s["final_max_abs_e"] <= 0.02

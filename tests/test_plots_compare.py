@@ -130,8 +130,10 @@ def test_baselines_build_and_run():
         sc = cft.load_scenario("paper", [f'controller.kind="{kind}"', "simulation.t_end=0.1"])
         r = cft.simulate(sc, seed=0, progress=False)
         assert np.isfinite(r.ds["tau"].values).all()
-        if kind != "smc-sign":
-            assert np.all(r.ds["Khat"].values == 0) and np.all(r.ds["varpi"].values == 0)
+        if kind == "ft-no-compensation":
+            assert np.all(r.ds["Khat_norm"].values == 0) and np.all(r.ds["varpi"].values == 0)
+        elif kind != "smc-sign":  # no adaptive state at all
+            assert "Khat_norm" not in r.ds and "varpi" not in r.ds
     with pytest.raises(cft.errors.ScenarioError, match="controller.ntsm"):
         cft.load_scenario("paper", ['controller.kind="ntsm"', "controller.ntsm.p=5", "controller.ntsm.q=5"]).build()
 

@@ -20,7 +20,7 @@ def short_run(paper):
 def test_result_contents(short_run, paper):
     ds = short_run.ds
     assert ds.sizes == {"time": 31, "robot": 10, "axis": 2, "neuron": 10, "leader": 3}
-    for k in ("q", "qd", "xhat", "vhat", "ahat", "s", "tau", "tau1", "psi", "Khat", "varpi", "eps", "F",
+    for k in ("q", "qd", "xhat", "vhat", "ahat", "s", "tau", "tau1", "psi", "Khat_norm", "varpi", "eps", "F",
               "x0", "v0", "a0", "e", "ed", "xtilde", "vtilde", "atilde"):
         assert k in ds, k
         assert np.isfinite(ds[k].values).all(), k
@@ -31,11 +31,13 @@ def test_result_contents(short_run, paper):
     # the stored scenario is the resolved one (with the t_end override)
     assert short_run.scenario.simulation.t_end == pytest.approx(0.3)
     assert short_run.scenario.controller == paper.controller
-    # e = q - r - x0(own leader), by hand for robot 5 (cluster 2)
+    # e = q - r - x0(own leader), by hand for robot 5 (cluster 2); records are float32 (e is computed in
+    # double precision in the kernel, then rounded, so it agrees with the rounded parts to float32 ulps of |q|)
     i = 4
+    assert ds["e"].dtype == np.float32 and a["record_precision"] == "float32"
     np.testing.assert_allclose(ds["e"].values[:, i], ds["q"].values[:, i] - ds["offsets"].values[i]
-                               - ds["x0"].values[:, 1], atol=1e-15)
-    np.testing.assert_array_equal(ds["q"].values[0], paper.sample_initial(3)[0])
+                               - ds["x0"].values[:, 1], atol=2e-6)
+    np.testing.assert_array_equal(ds["q"].values[0], paper.sample_initial(3)[0].astype(np.float32))
     np.testing.assert_array_equal(ds["xhat"].values[0], 0.0)
 
 
@@ -61,10 +63,10 @@ def test_load_errors(tmp_path):
 def test_same_seed_bit_identical_and_batch_equal(paper):
     a = cft.simulate(paper, seed=11, t_end=0.2, progress=False)
     b = cft.simulate(paper, seed=11, t_end=0.2, progress=False)
-    for k in ("q", "qd", "xhat", "Khat", "varpi", "tau"):
+    for k in ("q", "qd", "xhat", "Khat_norm", "varpi", "tau"):
         np.testing.assert_array_equal(a.ds[k].values, b.ds[k].values)
     batch = cft.simulate_batch(paper, [5, 11], t_end=0.2, progress=False)
-    np.testing.assert_allclose(batch[1].ds["q"].values, a.ds["q"].values, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(batch[1].ds["q"].values, a.ds["q"].values)
     assert not np.allclose(batch[0].ds["q"].values, a.ds["q"].values)
 
 

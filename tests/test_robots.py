@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from cftlab.errors import ConfigError
-from cftlab.robots import TwoLinkArm, paper_parameters
+from cftlab.model.robots import TwoLinkArm, paper_parameters
 
 
 def arms(paper):
@@ -67,12 +67,9 @@ def test_closed_form_robot1():
     np.testing.assert_allclose(arm.inertia(q[None])[0], H, rtol=0, atol=1e-12)
     np.testing.assert_allclose(arm.coriolis(q[None], qd[None])[0], C, rtol=0, atol=1e-12)
     np.testing.assert_allclose(arm.gravity(q[None])[0], G, rtol=0, atol=1e-12)
-    Hp, Cq, Gv = arm.terms(q[None], qd[None])
-    np.testing.assert_allclose(Cq[0], C @ qd, atol=1e-12)
-    np.testing.assert_allclose(Gv[0], G, atol=1e-12)
+    np.testing.assert_allclose(arm.bias(q[None], qd[None])[0], C @ qd + G, atol=1e-12)
     b = np.array([[1.5, -0.4]])
-    np.testing.assert_allclose(arm.solve(Hp, b)[0], np.linalg.solve(H, b[0]), atol=1e-12)
-    np.testing.assert_allclose(arm.matvec(Hp, b)[0], H @ b[0], atol=1e-12)
+    np.testing.assert_allclose(arm.solve(q[None], b)[0], np.linalg.solve(H, b[0]), atol=1e-12)
 
 
 def test_bad_parameters_raise():

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import cftlab as cft
+from cftlab.config import Scenario, apply_overrides, packaged_scenarios, parse_override
 from cftlab.errors import ScenarioError
-from cftlab.scenario import Scenario, apply_overrides, packaged_scenarios, parse_override
 
 
 def test_paper_holds_every_number_of_spec_9(paper):

@@ -83,7 +83,7 @@ def test_sweep_interrupted_then_resumed(short, tmp_path):
 def test_sweep_killed_process_resumes(tmp_path):
     out = tmp_path / "k"
     cmd = [sys.executable, "-m", "cftlab.cli", "sweep", "paper", "--samples", "6", "--seed", "1", "--batch", "1",
-           "--no-progress", "--out", str(out), "--set", "simulation.t_end=0.4", "--set", "simulation.backend=\"numpy\""]
+           "--no-progress", "--out", str(out), "--set", "simulation.t_end=8.0"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while time.time() < deadline and len(list((out / "samples").glob("*.nc"))) < 2:

@@ -15,21 +15,29 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 _LAZY = {
-    "load_scenario": ("cftlab.scenario", "load_scenario"),
-    "Scenario": ("cftlab.scenario", "Scenario"),
+    "load_scenario": ("cftlab.config", "load_scenario"),
+    "Scenario": ("cftlab.config", "Scenario"),
     "simulate": ("cftlab.simulation", "simulate"),
     "simulate_batch": ("cftlab.simulation", "simulate_batch"),
     "Result": ("cftlab.results", "Result"),
     "Topology": ("cftlab.graph", "Topology"),
-    "ClosedLoop": ("cftlab.closed_loop", "ClosedLoop"),
+    "System": ("cftlab.engine.assemble", "System"),
+    "law": ("cftlab.engine.part", "law"),
+    "Part": ("cftlab.engine.part", "Part"),
+    "register_controller": ("cftlab.registry", "register_controller"),
+    "register_robot": ("cftlab.registry", "register_robot"),
+    "register_leader": ("cftlab.registry", "register_leader"),
 }
-_SUBMODULES = {"robots", "control", "bounds", "metrics", "leaders", "actuators", "disturbances", "observer",
-               "graph", "powers", "integrate", "errors", "closed_loop", "scenario", "results", "simulation"}
+_ALIASES = {"robots": "cftlab.model.robots", "leaders": "cftlab.model.leaders", "observer": "cftlab.model.observer",
+            "actuator": "cftlab.model.actuator", "disturbance": "cftlab.model.disturbance",
+            "control": "cftlab.model.local", "powers": "cftlab.model.powers"}
+_SUBMODULES = {"bounds", "metrics", "graph", "errors", "results", "simulation", "config", "engine", "model",
+               "registry", "plots", "sweep", "study", "compare"}
 
-__all__ = [*sorted(_LAZY), *sorted(_SUBMODULES), "__version__"]
+__all__ = [*sorted(_LAZY), *sorted(_SUBMODULES), *sorted(_ALIASES), "__version__"]
 
 
 def __getattr__(name: str) -> Any:
@@ -38,6 +46,8 @@ def __getattr__(name: str) -> Any:
         value = getattr(importlib.import_module(mod), attr)
         globals()[name] = value
         return value
+    if name in _ALIASES:
+        return importlib.import_module(_ALIASES[name])
     if name in _SUBMODULES:
         return importlib.import_module(f"cftlab.{name}")
     raise AttributeError(f"module 'cftlab' has no attribute {name!r}")

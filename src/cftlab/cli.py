@@ -34,7 +34,7 @@ def _fail(msg: str, code: int = 2) -> None:
 
 
 def _load(scenario: str, overrides: list[str] | None):
-    from .scenario import load_scenario
+    from .config import load_scenario
 
     return load_scenario(scenario, overrides or None)
 
@@ -116,7 +116,7 @@ def run(scenario: ScenarioArg = "paper",
         figures: Annotated[bool, typer.Option("--figures", help="Also write Figs. 5-11 to DIR/figures.")] = False,
         generate: Annotated[str | None, typer.Option(help="Generate the network instead: n_clusters=K,"
                                                      "robots_per_cluster=n[,seed=s,t_end=T].")] = None,
-        backend: Annotated[str | None, typer.Option(help="auto, numpy or numba.")] = None,
+        backend: Annotated[str | None, typer.Option(help="auto or numba (the compiled engine).")] = None,
         stream: Annotated[bool, typer.Option("--stream", help="Write DIR/result.nc chunk by chunk while running "
                                              "(bounded memory; an interrupted run leaves a valid file).")] = False,
         progress: Annotated[bool, typer.Option(help="Show a progress bar on long runs.")] = True) -> None:
@@ -469,7 +469,7 @@ def study_fixed_time(scenario: ScenarioArg = "paper",
 @app.command()
 def scenarios() -> None:
     """List the packaged scenarios."""
-    from .scenario import load_scenario, packaged_scenarios
+    from .config import load_scenario, packaged_scenarios
 
     for name in packaged_scenarios():
         _console().print(f"{name}: {load_scenario(name).description}")

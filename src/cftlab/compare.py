@@ -52,9 +52,9 @@ def parse_seeds(text: str) -> list[int]:
 def compare(scenario: Any, controllers: Sequence[str], seeds: Sequence[int], record_every: float | None = 0.002,
             progress: bool = True, return_results: bool = False) -> dict[str, Any]:
     """Simulate every controller on every seed; returns per-seed rows and mean ± std per controller."""
-    from .control.baselines import CONTROLLER_KINDS
+    from .config import load_scenario
     from .metrics import comparison_metrics
-    from .scenario import load_scenario
+    from .registry import CONTROLLERS as CONTROLLER_KINDS
     from .simulation import StepBar, simulate_batch_tolerant
 
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario

@@ -10,6 +10,7 @@ __all__ = [
     "CftlabError",
     "ConfigError",
     "ResultError",
+    "RuleError",
     "ScenarioError",
     "SimulationDiverged",
     "TopologyError",
@@ -28,7 +29,7 @@ class ScenarioError(ConfigError):
     """A scenario file or mapping is invalid; the message starts with the key path."""
 
     def __init__(self, key: str, message: str) -> None:
-        self.key = key
+        self.key, self.message = key, message
         if not key:
             text = message
         elif message.startswith("= "):
@@ -36,6 +37,22 @@ class ScenarioError(ConfigError):
         else:
             text = f"{key}: {message}"
         super().__init__(text)
+
+    def __reduce__(self) -> tuple[type, tuple[str, str]]:  # picklable across worker processes
+        return (type(self), (self.key, self.message))
+
+
+class RuleError(ValueError):
+    """Raised by a part's configuration validator: ``key`` is the field (relative to the part's table)
+    and the message states the value and the rule. The scenario loader turns it into a
+    :class:`ScenarioError` with the full key path (``controller.m4 = 9: expected m4 < n4 = 9``)."""
+
+    def __init__(self, key: str, message: str) -> None:
+        self.key, self.message = key, message
+        super().__init__(f"{key} {message}" if message.startswith("= ") else f"{key}: {message}")
+
+    def __reduce__(self) -> tuple[type, tuple[str, str]]:
+        return (type(self), (self.key, self.message))
 
 
 class TopologyError(ConfigError):
@@ -67,4 +84,8 @@ class SimulationDiverged(CftlabError, FloatingPointError):
         where = f" (seed {seed})" if seed is not None else ""
         msg = (f"simulation diverged at t = {t:.6g} s{where}: {quantity} of robot {robot} "
                f"is not finite{(' (' + detail + ')') if detail else ''}")
+        self._detail = detail
         super().__init__(msg)
+
+    def __reduce__(self) -> tuple[type, tuple[float, int, str, int | None, str]]:
+        return (type(self), (self.t, self.robot, self.quantity, self.seed, self._detail))

@@ -1,5 +1,10 @@
 """Figures of the paper (Figs. 5-11) regenerated from saved results, and the formation animation.
 
+Any number of joints d >= 1: per-joint figures get one panel per joint, wrapping into rows of at most
+:data:`MAX_COLS` panels. The XY views of Fig. 5 and of the animation exist for the paper's d = 2 arm only;
+for other d they fall back to joint trajectories / per-joint errors over time (see :func:`fig5`,
+:func:`animate`).
+
 Every function takes :class:`~cftlab.results.Result` objects and returns the matplotlib ``Figure`` so
 that users can restyle it; :func:`save_figures` writes PNG and PDF. Robots are coloured by cluster (one
 colour per cluster, line styles within a cluster), axes carry the paper's symbols and SI units.
@@ -16,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["FIGURES", "animate", "fig5", "fig6", "fig7", "fig8", "fig9", "fig10", "fig11", "save_figures",
-           "style"]
+__all__ = ["FIGURES", "MAX_COLS", "animate", "fig5", "fig6", "fig7", "fig8", "fig9", "fig10", "fig11", "khat_norm",
+           "save_figures", "style"]
 
 _LS = ["-", "--", ":", "-."]
 
@@ -27,6 +32,16 @@ def style():
     import matplotlib.pyplot as plt
 
     return plt.style.context(str(resources.files("cftlab") / "cftlab.mplstyle"))
+
+
+def khat_norm(ds: Any) -> np.ndarray:
+    """``||K_hat_i||_F`` over time, shape (time, robot): recorded as ``Khat_norm``, or from ``Khat``; zeros when
+    the controller has no network."""
+    if "Khat_norm" in ds:
+        return np.asarray(ds["Khat_norm"].values, float)
+    if "Khat" in ds:
+        return np.sqrt((np.asarray(ds["Khat"].values, float) ** 2).sum(axis=(2, 3)))
+    return np.zeros((ds.sizes["time"], ds.sizes["robot"]))
 
 
 def _plt():
@@ -59,6 +74,85 @@ def _colors(res) -> tuple[list[Any], list[str]]:
     return cols, styles
 
 
+def _controller_kind(ds: Any) -> str:
+    """The controller kind of a result (``controller`` attribute, else the scenario's ``controller.kind``)."""
+    kind = ds.attrs.get("controller")
+    if kind:
+        return str(kind)
+    try:
+        import tomllib
+
+        return str(tomllib.loads(ds.attrs["scenario_toml"])["controller"]["kind"])
+    except (KeyError, TypeError, ValueError):
+        return "unknown"
+
+
+def _dof(res) -> int:
+    return int(res.ds.sizes["axis"])
+
+
+def _letters(k: int) -> str:
+    """Panel letter of the k-th panel (0-based): a..z, aa, ab, ..."""
+    s, k = "", k + 1
+    while k:
+        k, r = divmod(k - 1, 26)
+        s = chr(97 + r) + s
+    return s
+
+
+def _joints(d: int) -> str:
+    return f"{d} joint{'s' if d != 1 else ''}"
+
+
+def _jname(res, a: int) -> str:
+    """Title word of joint a (0-based): ``axis`` for the paper's two-link arm (its X/Y plane), else ``joint``."""
+    return f"{'axis' if _dof(res) == 2 else 'joint'} {_jlabel(res, a)}"
+
+
+def _jlabel(res, a: int) -> str:
+    return str(res.ds["axis"].values[a])
+
+
+MAX_COLS = 4
+"""Per-joint panels wrap into rows of at most this many columns."""
+
+
+def _layout(d: int) -> tuple[int, int]:
+    """(rows, columns) of the per-joint panels of a d-joint robot."""
+    ncols = max(1, min(d, MAX_COLS))
+    return -(-d // ncols), ncols
+
+
+def _joint_axes(d: int, groups: int = 1, row_h: float = 3.6, sharex: bool = True):
+    """Figure with ``groups`` blocks of per-joint panels (one panel per joint, at most :data:`MAX_COLS` per
+    row); returns ``(fig, axes)`` with ``axes[g][a]`` the panel of joint ``a`` in block ``g``. Unused cells
+    of a wrapped grid stay empty; inner x tick labels are hidden where a panel sits directly below."""
+    plt = _plt()
+    nrows, ncols = _layout(d)
+    col_w = {1: 5.6, 2: 4.5}.get(ncols, 3.8)
+    fig = plt.figure(figsize=(col_w * ncols, row_h * nrows * groups), constrained_layout=True)
+    gs = fig.add_gridspec(nrows * groups, ncols)
+    axes: list[list[Any]] = []
+    first = None
+    for g in range(groups):
+        row = []
+        for a in range(d):
+            ax = fig.add_subplot(gs[g * nrows + a // ncols, a % ncols], sharex=first if sharex else None)
+            if first is None:
+                first = ax
+            below = a + ncols < d or g < groups - 1
+            if sharex and below:
+                ax.tick_params(labelbottom=False)
+            row.append(ax)
+        axes.append(row)
+    return fig, axes
+
+
+def _legend_panel(d: int) -> int:
+    """Index of the panel carrying the robot legend: the last one of the first row."""
+    return _layout(d)[1] - 1
+
+
 def _per_robot(ax, res, var: str, axis: int, ylabel: str, title: str, legend: bool = False) -> None:
     ds = res.ds
     t = ds["time"].values
@@ -73,23 +167,45 @@ def _per_robot(ax, res, var: str, axis: int, ylabel: str, title: str, legend: bo
 
 
 def _per_axis_figure(res, var: str, ylabel: str, title: str):
-    """One panel per joint axis of ``var`` for every robot; ``ylabel`` is formatted with ``a`` (1-based)."""
-    plt = _plt()
+    """One panel per joint of ``var`` for every robot (rows of at most :data:`MAX_COLS` panels);
+    ``ylabel`` is formatted with ``a`` (the joint's 1-based label)."""
+    d = _dof(res)
     with style():
-        fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), constrained_layout=True)
+        fig, (axes,) = _joint_axes(d)
         for a, ax in enumerate(axes):
-            _per_robot(ax, res, var, a, ylabel.format(a=a + 1), f"({'ab'[a]}) axis {a + 1}", legend=a == 1)
+            _per_robot(ax, res, var, a, ylabel.format(a=_jlabel(res, a)), f"({_letters(a)}) {_jname(res, a)}",
+                       legend=a == _legend_panel(d))
         fig.suptitle(title)
     return fig
 
 
+def _formation_times(t: np.ndarray, times: Sequence[float] | None) -> list[float]:
+    if times is None:  # the initial positions are scattered: formations are drawn from t_end/4 on
+        times = [float(x) for x in np.linspace(t[-1] / 4, t[-1], 4)]
+    return list(times)
+
+
+def _references(ds: Any) -> np.ndarray:
+    """``x_{0,k(i)} + r_i`` of every robot, shape (time, robot, axis)."""
+    leaders = list(ds["leader"].values)
+    k = [leaders.index(c) for c in ds["cluster"].values]
+    return ds["x0"].values[:, k, :] + ds["offsets"].values[None, :, :]
+
+
 def fig5(res, times: Sequence[float] | None = None):
-    """Fig. 5: paths of all robots (q_i1, q_i2) and of the leaders + r, with the formations at several times."""
+    """Fig. 5: paths of all robots and of the leaders + r, with the formations at several times.
+
+    For the paper's two-link arm (d = 2) this is the paper's XY plot in joint space (q_i1 vs q_i2) with the
+    formation outlines and the leaders (*) at ``times``. For any other number of joints there is no plane to
+    draw the formations in: the figure shows instead the joint trajectories q_ij(t), one panel per joint,
+    with each robot's reference x_0k + r_i dashed (black) and the robots' positions (dots) at ``times``.
+    """
+    if _dof(res) != 2:
+        return _fig5_joints(res, times)
     plt = _plt()
     ds = res.ds
     t = ds["time"].values
-    if times is None:  # the initial positions are scattered: formations are drawn from t_end/4 on
-        times = [float(x) for x in np.linspace(t[-1] / 4, t[-1], 4)]
+    times = _formation_times(t, times)
     cols, styles = _colors(res)
     cl = ds["cluster"].values
     with style():
@@ -123,24 +239,58 @@ def fig5(res, times: Sequence[float] | None = None):
     return fig
 
 
-def fig6(res):
-    """Fig. 6: (a, b) tracking errors e_i per axis, (c, d) observer errors x~_i, (e, f) local errors e^_i."""
-    plt = _plt()
+def _fig5_joints(res, times: Sequence[float] | None):
+    """Fig. 5 for d != 2: q_ij(t) per joint, references x_0k + r_i dashed, formations (dots) at ``times``."""
+    ds = res.ds
+    d = _dof(res)
+    t = ds["time"].values
+    times = _formation_times(t, times)
+    cols, styles = _colors(res)
+    q = ds["q"].values
+    ref = _references(ds)
+    js = [int(np.argmin(np.abs(t - tt))) for tt in times]
     with style():
-        fig, axes = plt.subplots(3, 2, figsize=(9, 8), sharex=True, constrained_layout=True)
-        for a in range(2):
-            _per_robot(axes[0, a], res, "e", a, f"$e_{{i,{a + 1}}}$ (rad)", f"({'ab'[a]}) tracking error, axis {a + 1}",
-                       legend=a == 1)
-            _per_robot(axes[1, a], res, "xtilde", a, f"$\\tilde x_{{i,{a + 1}}}$ (rad)",
-                       f"({'cd'[a]}) observer error, axis {a + 1}")
-            _per_robot(axes[2, a], res, "e_hat", a, f"$\\hat e_{{i,{a + 1}}}$ (rad)",
-                       f"({'ef'[a]}) local error, axis {a + 1}")
+        fig, (axes,) = _joint_axes(d)
+        for a, ax in enumerate(axes):
+            for i, rb in enumerate(ds["robot"].values):
+                ax.plot(t, q[:, i, a], color=cols[i], ls=styles[i], lw=0.9, label=f"robot {rb}")
+            for i in range(q.shape[1]):
+                ax.plot(t, ref[:, i, a], color="k", lw=0.6, ls=(0, (4, 2)), alpha=0.55,
+                        label="$x_{0,k}+r_i$" if i == 0 else None)
+            for j in js:
+                ax.axvline(t[j], color="0.5", lw=0.6, ls=":", zorder=0)
+                ax.scatter(np.full(q.shape[1], t[j]), q[j, :, a], c=cols, s=9, zorder=3)
+            ax.set_xlabel("time $t$ (s)")
+            ax.set_ylabel(f"$q_{{i,{_jlabel(res, a)}}}$ (rad)")
+            ax.set_title(f"({_letters(a)}) {_jname(res, a)}")
+            if a == _legend_panel(d):
+                ax.legend(ncol=2, fontsize=6.5)
+        at = ", ".join(f"{t[j]:.1f}" for j in js)
+        sep = "\n" if d == 1 else "; "
+        fig.suptitle(f"Fig. 5: cluster formation tracking in joint space ({_joints(d)})\n(dashed: references "
+                     f"$x_{{0,k}}+r_i${sep}dots: formations at t = {at} s)")
+    return fig
+
+
+def fig6(res):
+    """Fig. 6: tracking errors e_i, observer errors x~_i and local errors e^_i, one panel per joint each
+    (three blocks of rows; for d = 2: (a, b), (c, d), (e, f) as in the paper)."""
+    d = _dof(res)
+    rows = (("e", "$e_{{i,{a}}}$ (rad)", "tracking error"),
+            ("xtilde", "$\\tilde x_{{i,{a}}}$ (rad)", "observer error"),
+            ("e_hat", "$\\hat e_{{i,{a}}}$ (rad)", "local error"))
+    with style():
+        fig, axes = _joint_axes(d, groups=3, row_h=8 / 3)
+        for g, (var, ylabel, what) in enumerate(rows):
+            for a in range(d):
+                _per_robot(axes[g][a], res, var, a, ylabel.format(a=_jlabel(res, a)),
+                           f"({_letters(g * d + a)}) {what}, {_jname(res, a)}", legend=g == 0 and a == _legend_panel(d))
         fig.suptitle("Fig. 6: tracking, observer and local errors")
     return fig
 
 
 def fig7(res, band: float = 0.1):
-    """Fig. 7: e_i zoomed on the ±band, with the time of entry marked."""
+    """Fig. 7: e_i zoomed on the ±band, with the time of entry marked (one panel per joint)."""
     from .metrics import tracking_time
 
     t_in = tracking_time(res.ds, band)
@@ -157,41 +307,78 @@ def fig7(res, band: float = 0.1):
 
 
 def fig8(res):
-    """Fig. 8: velocity tracking errors ė_i = q̇_i − v_{0,k}."""
+    """Fig. 8: velocity tracking errors ė_i = q̇_i − v_{0,k} (one panel per joint)."""
     return _per_axis_figure(res, "ed", "$\\dot e_{{i,{a}}}$ (rad/s)", "Fig. 8: velocity tracking errors")
 
 
+def _no_data_panel(ax, text: str) -> None:
+    ax.set_axis_off()
+    ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, fontsize=9, color="0.3")
+
+
 def fig9(res):
-    """Fig. 9: ‖K̂_i‖_F and ϖ̂_i (neural adaptive parameters)."""
+    """Fig. 9: ‖K̂_i‖_F (from ``Khat_norm`` or ``Khat``) and ϖ̂_i (neural adaptive parameters).
+
+    A controller without them (``pd-consensus``, ``ntsm``) gets a single panel saying so; one that has only
+    one of the two gets that one and a note in place of the other.
+    """
     plt = _plt()
     ds = res.ds
     t = ds["time"].values
     cols, styles = _colors(res)
-    kn = np.sqrt((ds["Khat"].values ** 2).sum(axis=(2, 3)))
+    kind = _controller_kind(ds)
+    has_k, has_v = "Khat_norm" in ds or "Khat" in ds, "varpi" in ds
     with style():
+        if not (has_k or has_v):
+            fig, ax = plt.subplots(figsize=(6.0, 2.4), constrained_layout=True)
+            _no_data_panel(ax, f"no adaptive parameters for controller {kind}\n"
+                               "(neither $\\hat K_i$ nor $\\hat\\varpi_i$ recorded)")
+            fig.suptitle("Fig. 9: neural adaptive parameters")
+            return fig
         fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), constrained_layout=True)
-        for i, rb in enumerate(ds["robot"].values):
-            axes[0].plot(t, kn[:, i], color=cols[i], ls=styles[i], label=f"robot {rb}")
-            axes[1].plot(t, ds["varpi"].values[:, i], color=cols[i], ls=styles[i])
-        axes[0].set_ylabel("$\\|\\hat K_i\\|_F$ (N m)")
-        axes[1].set_ylabel("$\\hat\\varpi_i$ (N m)")
+        if has_k:
+            kn = khat_norm(ds)
+            for i, rb in enumerate(ds["robot"].values):
+                axes[0].plot(t, kn[:, i], color=cols[i], ls=styles[i], label=f"robot {rb}")
+            axes[0].set_ylabel("$\\|\\hat K_i\\|_F$ (N m)")
+            axes[0].legend(ncol=2)
+        else:
+            _no_data_panel(axes[0], f"no RBF weights $\\hat K_i$ for controller {kind}")
+        if has_v:
+            for i, rb in enumerate(ds["robot"].values):
+                axes[1].plot(t, ds["varpi"].values[:, i], color=cols[i], ls=styles[i],
+                             label=None if has_k else f"robot {rb}")
+            axes[1].set_ylabel("$\\hat\\varpi_i$ (N m)")
+            if not has_k:
+                axes[1].legend(ncol=2)
+        else:
+            _no_data_panel(axes[1], f"no adaptive bound $\\hat\\varpi_i$ for controller {kind}")
         axes[0].set_title("(a) RBF weights")
         axes[1].set_title("(b) adaptive bound")
         for ax in axes:
             ax.set_xlabel("time $t$ (s)")
-        axes[0].legend(ncol=2)
         fig.suptitle("Fig. 9: neural adaptive parameters")
     return fig
 
 
 def fig10(res):
-    """Fig. 10: NN approximation error ε_i = F_i − K̂_iᵀφ_i."""
+    """Fig. 10: NN approximation error ε_i = F_i − K̂_iᵀφ_i (one panel per joint)."""
     return _per_axis_figure(res, "eps", "$\\varepsilon_{{i,{a}}}$ (N m)",
                             "Fig. 10: RBF approximation error of the lumped uncertainty")
 
 
 def fig11(res_comp, res_nocomp, robot: int = 0):
-    """Fig. 11: τ of one robot (a) without and (b) with deadzone compensation."""
+    """Fig. 11: τ of one robot without and with deadzone compensation.
+
+    For d = 2 the paper's layout: (a) without, (b) with compensation, both joints in each panel. For any other
+    number of joints one panel per joint (rows of at most :data:`MAX_COLS`), each overlaying the two runs.
+    ``res_nocomp`` is the ``ft-no-compensation`` companion run (same scenario and seed); ``robot`` is 0-based.
+    """
+    d = _dof(res_comp)
+    if _dof(res_nocomp) != d:
+        raise ValueError(f"fig11: the companion run has {_dof(res_nocomp)} joints, the result {d}")
+    if d != 2:
+        return _fig11_joints(res_comp, res_nocomp, robot)
     plt = _plt()
     with style():
         fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), sharey=True, constrained_layout=True)
@@ -207,6 +394,24 @@ def fig11(res_comp, res_nocomp, robot: int = 0):
             ax.legend()
         axes[0].set_ylabel(f"control torque of robot {res_comp.ds['robot'].values[robot]} (N m)")
         fig.suptitle("Fig. 11: control input with and without deadzone compensation")
+    return fig
+
+
+def _fig11_joints(res_comp, res_nocomp, robot: int):
+    d = _dof(res_comp)
+    rb = res_comp.ds["robot"].values[robot]
+    with style():
+        fig, (axes,) = _joint_axes(d)
+        for a, ax in enumerate(axes):
+            for res, c, lab, lw in ((res_nocomp, "C3", "without compensation (ft-no-compensation)", 0.8),
+                                    (res_comp, "C0", f"with compensation ({_controller_kind(res_comp.ds)})", 1.1)):
+                ax.plot(res.ds["time"].values, res.ds["tau"].values[:, robot, a], color=c, lw=lw, label=lab)
+            ax.set_xlabel("time $t$ (s)")
+            ax.set_ylabel(f"$\\tau_{{{rb},{_jlabel(res_comp, a)}}}$ (N m)")
+            ax.set_title(f"({_letters(a)}) {_jname(res_comp, a)}")
+            if a == 0:
+                ax.legend()
+        fig.suptitle(f"Fig. 11: control torque of robot {rb} with and without deadzone compensation")
     return fig
 
 
@@ -232,60 +437,123 @@ def save_figures(res, out: str | Path, baseline=None, formats: Sequence[str] = (
 
 
 def animate(res, out: str | Path, fps: int = 20, frames: int = 150, mp4: bool = True) -> list[Path]:
-    """GIF (and MP4 where ffmpeg exists) of the formations moving, with the leaders and formation outlines."""
+    """GIF (and MP4 where ffmpeg exists) of the run.
+
+    For the paper's two-link arm (d = 2): the formations moving on the XY plane (q_i1, q_i2), with the
+    leaders and the formation outlines. For any other number of joints there is no plane to draw the
+    formations in, so the animation shows the per-joint tracking errors e_ij(t) (one panel per joint, rows of
+    at most :data:`MAX_COLS`) being traced up to the current time: the formation is reached when every
+    trace has settled at zero.
+    """
     plt = _plt()
+    ds = res.ds
+    t = ds["time"].values
+    idx_frames = np.unique(np.linspace(0, len(t) - 1, min(frames, len(t))).astype(int))
+    with style():
+        if _dof(res) == 2:
+            fig, update = _animation_xy(plt, res, idx_frames)
+        else:
+            fig, update = _animation_joints(res, idx_frames)
+        return _save_animation(plt, fig, update, len(idx_frames), out, fps, mp4)
+
+
+def _save_animation(plt, fig, update, n_frames: int, out: str | Path, fps: int, mp4: bool) -> list[Path]:
     from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
 
+    anim = FuncAnimation(fig, update, frames=n_frames, blit=False)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    gif = out.with_suffix(".gif")
+    anim.save(gif, writer=PillowWriter(fps=fps))
+    written = [gif]
+    if mp4 and shutil.which("ffmpeg"):
+        mp = out.with_suffix(".mp4")
+        anim.save(mp, writer=FFMpegWriter(fps=fps))
+        written.append(mp)
+    plt.close(fig)
+    return written
+
+
+def _animation_xy(plt, res, idx_frames: np.ndarray):
+    """The d = 2 formation animation on the XY plane: (figure, update function)."""
     ds = res.ds
     t = ds["time"].values
     q, x0 = ds["q"].values, ds["x0"].values
     cl = ds["cluster"].values
     leaders = list(ds["leader"].values)
     cols, _ = _colors(res)
-    idx_frames = np.unique(np.linspace(0, len(t) - 1, min(frames, len(t))).astype(int))
-    with style():
-        fig, ax = plt.subplots(figsize=(5.5, 5.2), constrained_layout=True)
-        lo = np.minimum(q.reshape(-1, 2).min(0), x0.reshape(-1, 2).min(0)) - 0.3
-        hi = np.maximum(q.reshape(-1, 2).max(0), x0.reshape(-1, 2).max(0)) + 0.3
-        ax.set_xlim(lo[0], hi[0])
-        ax.set_ylim(lo[1], hi[1])
-        ax.set_aspect("equal", adjustable="box")
-        ax.set_xlabel("$q_{i,1}$ / X (rad)")
-        ax.set_ylabel("$q_{i,2}$ / Y (rad)")
-        for k in range(len(leaders)):
-            ax.plot(x0[:, k, 0], x0[:, k, 1], color="0.6", lw=0.7, ls="--")
-        dots = ax.scatter(q[0, :, 0], q[0, :, 1], c=cols, s=22, zorder=3)
-        lead = ax.scatter(x0[0, :, 0], x0[0, :, 1], marker="*", c="k", s=60, zorder=3, label="leaders")
-        outlines = {c: ax.plot([], [], color=cols[int(np.flatnonzero(cl == c)[0])], lw=1.3)[0] for c in np.unique(cl)}
-        trails = [ax.plot([], [], color=cols[i], lw=0.6, alpha=0.6)[0] for i in range(q.shape[1])]
-        title = ax.set_title("")
-        ax.legend(loc="upper right")
+    fig, ax = plt.subplots(figsize=(5.5, 5.2), constrained_layout=True)
+    lo = np.minimum(q.reshape(-1, 2).min(0), x0.reshape(-1, 2).min(0)) - 0.3
+    hi = np.maximum(q.reshape(-1, 2).max(0), x0.reshape(-1, 2).max(0)) + 0.3
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel("$q_{i,1}$ / X (rad)")
+    ax.set_ylabel("$q_{i,2}$ / Y (rad)")
+    for k in range(len(leaders)):
+        ax.plot(x0[:, k, 0], x0[:, k, 1], color="0.6", lw=0.7, ls="--")
+    dots = ax.scatter(q[0, :, 0], q[0, :, 1], c=cols, s=22, zorder=3)
+    lead = ax.scatter(x0[0, :, 0], x0[0, :, 1], marker="*", c="k", s=60, zorder=3, label="leaders")
+    outlines = {c: ax.plot([], [], color=cols[int(np.flatnonzero(cl == c)[0])], lw=1.3)[0] for c in np.unique(cl)}
+    trails = [ax.plot([], [], color=cols[i], lw=0.6, alpha=0.6)[0] for i in range(q.shape[1])]
+    title = ax.set_title("")
+    ax.legend(loc="upper right")
 
-        def update(fi: int):
-            j = idx_frames[fi]
-            dots.set_offsets(q[j])
-            lead.set_offsets(x0[j])
-            for c, line in outlines.items():
-                pts = q[j, cl == c]
-                ctr = pts.mean(0)
-                order = np.argsort(np.arctan2(pts[:, 1] - ctr[1], pts[:, 0] - ctr[0]))
-                poly = np.vstack([pts[order], pts[order][:1]])
-                line.set_data(poly[:, 0], poly[:, 1])
-            j0 = max(0, j - 100)
-            for i, tr in enumerate(trails):
-                tr.set_data(q[j0:j + 1, i, 0], q[j0:j + 1, i, 1])
-            title.set_text(f"cluster formations, t = {t[j]:.2f} s")
-            return [dots, lead, title, *outlines.values(), *trails]
+    def update(fi: int):
+        j = idx_frames[fi]
+        dots.set_offsets(q[j])
+        lead.set_offsets(x0[j])
+        for c, line in outlines.items():
+            pts = q[j, cl == c]
+            ctr = pts.mean(0)
+            order = np.argsort(np.arctan2(pts[:, 1] - ctr[1], pts[:, 0] - ctr[0]))
+            poly = np.vstack([pts[order], pts[order][:1]])
+            line.set_data(poly[:, 0], poly[:, 1])
+        j0 = max(0, j - 100)
+        for i, tr in enumerate(trails):
+            tr.set_data(q[j0:j + 1, i, 0], q[j0:j + 1, i, 1])
+        title.set_text(f"cluster formations, t = {t[j]:.2f} s")
+        return [dots, lead, title, *outlines.values(), *trails]
 
-        anim = FuncAnimation(fig, update, frames=len(idx_frames), blit=False)
-        out = Path(out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        gif = out.with_suffix(".gif")
-        anim.save(gif, writer=PillowWriter(fps=fps))
-        written = [gif]
-        if mp4 and shutil.which("ffmpeg"):
-            mp = out.with_suffix(".mp4")
-            anim.save(mp, writer=FFMpegWriter(fps=fps))
-            written.append(mp)
-        plt.close(fig)
-    return written
+    return fig, update
+
+
+def _animation_joints(res, idx_frames: np.ndarray):
+    """The d != 2 animation: per-joint tracking errors e_ij traced up to the current time."""
+    from matplotlib.lines import Line2D
+
+    ds = res.ds
+    d = _dof(res)
+    t = ds["time"].values
+    e = ds["e"].values
+    cl = ds["cluster"].values
+    cols, styles = _colors(res)
+    fig, (axes,) = _joint_axes(d, row_h=2.8)
+    lines, heads = [], []
+    for a, ax in enumerate(axes):
+        lo, hi = float(np.nanmin(e[:, :, a])), float(np.nanmax(e[:, :, a]))
+        pad = 0.08 * max(hi - lo, 1e-3)
+        ax.set_xlim(t[0], t[-1])
+        ax.set_ylim(lo - pad, hi + pad)
+        ax.axhline(0.0, color="0.4", lw=0.6)
+        lines.append([ax.plot([], [], color=cols[i], ls=styles[i], lw=0.9)[0] for i in range(e.shape[1])])
+        heads.append(ax.scatter(np.zeros(e.shape[1]), e[0, :, a], c=cols, s=10, zorder=3))
+        ax.set_xlabel("time $t$ (s)")
+        ax.set_ylabel(f"$e_{{i,{_jlabel(res, a)}}}$ (rad)")
+        ax.set_title(f"({_letters(a)}) {_jname(res, a)}")
+    uniq = list(dict.fromkeys(cl.tolist()))
+    proxies = [Line2D([], [], color=cols[int(np.flatnonzero(cl == c)[0])], label=f"cluster {c}") for c in uniq]
+    axes[_legend_panel(d)].legend(handles=proxies, loc="upper right")
+    title = fig.suptitle("")
+
+    def update(fi: int):
+        j = idx_frames[fi]
+        for a in range(d):
+            for i, ln in enumerate(lines[a]):
+                ln.set_data(t[:j + 1], e[:j + 1, i, a])
+            heads[a].set_offsets(np.column_stack([np.full(e.shape[1], t[j]), e[j, :, a]]))
+        title.set_text(f"tracking errors $e_i = q_i - r_i - x_{{0,k}}$, t = {t[j]:.2f} s\n({_joints(d)}: "
+                       "one panel per joint; the XY formation view is for d = 2)")
+        return [title, *heads, *(ln for row in lines for ln in row)]
+
+    return fig, update

@@ -51,10 +51,10 @@ class Result:
 
     @property
     def scenario(self):
-        """The resolved :class:`~cftlab.scenario.Scenario` this result was produced from."""
+        """The resolved :class:`~cftlab.config.Scenario` this result was produced from."""
         import tomllib
 
-        from .scenario import Scenario
+        from .config import Scenario
 
         return Scenario.from_dict(tomllib.loads(self.ds.attrs["scenario_toml"]), source="result")
 

@@ -17,104 +17,48 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+from .config import Scenario, load_scenario
+from .engine.assemble import SIGNALS
+from .engine.tableau import n_steps as _n_steps
+from .errors import ConfigError
 from .graph import GRAPH_CONVENTION
-from .integrate import n_steps
 from .results import FORMAT, Result
-from .scenario import Scenario, load_scenario
 
-__all__ = ["choose_backend", "simulate", "simulate_batch", "simulate_batch_tolerant"]
+__all__ = ["n_steps", "simulate", "simulate_batch", "simulate_batch_tolerant"]
 
-STATE_KEYS = ("q", "qd", "xhat", "vhat", "ahat", "Khat", "varpi")
-SIGNAL_KEYS = ("s", "e_hat", "ed_hat", "tau", "tau1", "tau2", "psi", "F", "eps")
 LEADER_KEYS = ("x0", "v0", "a0")
 
 
-class _Recorder:
-    """Recorded states and signals of one chunk of output times (batched over samples)."""
-
-    def __init__(self, model, signals) -> None:
-        self.model, self.signals = model, signals
-        self.clear()
-
-    def clear(self) -> None:
-        self.t: list[float] = []
-        self.rows: list[dict[str, np.ndarray]] = []
-
-    def __len__(self) -> int:
-        return len(self.t)
-
-    def add(self, t: float, X: np.ndarray) -> None:
-        parts = self.model.unpack(X)
-        sig = self.signals(t, X)
-        row = {k: np.array(parts[k]) for k in STATE_KEYS}
-        row.update({k: np.asarray(sig[k]) for k in SIGNAL_KEYS})
-        row.update({k: np.asarray(sig[k]) for k in LEADER_KEYS})
-        self.t.append(t)
-        self.rows.append(row)
-
-    def buffers(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Arrays of shape (B, n_t, ...) (leaders: (n_t, K, d))."""
-        buf = {}
-        for k in (*STATE_KEYS, *SIGNAL_KEYS):
-            buf[k] = np.stack([r[k] for r in self.rows], axis=1)
-        for k in LEADER_KEYS:
-            buf[k] = np.stack([r[k] for r in self.rows], axis=0)
-        return np.asarray(self.t), buf
+def n_steps(span: float, dt: float, what: str = "t_end") -> int:
+    """Steps of size ``dt`` in ``span`` (a :class:`ConfigError` unless ``span`` is a whole multiple)."""
+    try:
+        return _n_steps(span, dt, what)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
 
 
-class _NumpyEngine:
-    name = "numpy"
+class _Records:
+    """Preallocated float32 records of a batch: states, signals and leaders at every output time."""
 
-    def __init__(self, model, method: str, dt: float) -> None:
-        self.model, self.method, self.dt = model, method, dt
-        self.signals = model.signals
+    def __init__(self, model, n_total: int, batch: int) -> None:
+        lay = model.layout
+        self.t = np.empty(n_total)
+        self.rec = np.empty((n_total, batch, lay.n_robots, lay.n_rec), dtype=np.float32)
+        self.sig = np.empty((n_total, batch, lay.n_robots, len(SIGNALS), lay.dof), dtype=np.float32)
+        self.lead = np.empty((n_total, len(model.leaders), 3, lay.dof), dtype=np.float32)
+        self.n = 0
 
-    def advance(self, X: np.ndarray, k0: int, nsteps: int, stride: int) -> tuple[list[np.ndarray], int]:
-        from .integrate import _step
+    def add(self, ts: np.ndarray, REC: np.ndarray, RSIG: np.ndarray, RLEAD: np.ndarray, count: int) -> None:
+        sl = slice(self.n, self.n + count)
+        self.t[sl] = ts[:count]
+        self.rec[sl] = REC[:count]
+        self.sig[sl] = RSIG[:count]
+        self.lead[sl] = RLEAD[:count]
+        self.n += count
 
-        rec = []
-        for k in range(k0, k0 + nsteps):
-            with np.errstate(all="ignore"):
-                X[...] = _step(self.model.rhs, self.method, k * self.dt, X, self.dt)
-            if not np.isfinite(X).all():
-                return rec, k + 1
-            if (k + 1) % stride == 0:
-                rec.append(X.copy())
-        return rec, -1
-
-
-class _FastEngine:
-    name = "numba"
-
-    def __init__(self, model, method: str, dt: float, n: int) -> None:
-        from .fast import FastLoop
-
-        self.fl = FastLoop(model)
-        self.method, self.dt = method, dt
-        self.gam, self.dist = self.fl.tables(0.0, n, dt)
-        self.signals = self.fl.signals
-
-    def advance(self, X: np.ndarray, k0: int, nsteps: int, stride: int) -> tuple[np.ndarray, int]:
-        return self.fl.run(X, k0, nsteps, stride, self.method, self.dt, self.gam, self.dist)
-
-
-def choose_backend(backend: str, model) -> str:
-    """Resolve ``"auto"`` to ``"numba"`` when numba is installed and the model is compiled, else ``"numpy"``."""
-    from .errors import ConfigError
-    from .fast import available, supported
-
-    if backend == "numpy":
-        return "numpy"
-    if backend == "numba":
-        if not available():
-            raise ConfigError("simulation.backend = 'numba': numba is not installed (pip install 'cftlab[fast]')")
-        why = supported(model)
-        if why:
-            raise ConfigError(f"simulation.backend = 'numba': {why}")
-        return "numba"
-    if backend == "auto":
-        return "numba" if available() and supported(model) is None else "numpy"
-    raise ConfigError(f"simulation.backend = {backend!r}: expected 'auto', 'numpy' or 'numba'")
+    def view(self, start: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        sl = slice(start, self.n)
+        return self.t[sl], self.rec[sl], self.sig[sl], self.lead[sl]
 
 
 class _Progress:
@@ -183,8 +127,9 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
                    t_end: float | None = None, integrator: str | None = None,
                    record_every: float | None = None, progress: bool | Callable[[float], None] | None = None,
                    initial: Callable[[int], tuple[np.ndarray, ...]] | None = None, backend: str | None = None,
-                   stream_to: str | Path | None = None, chunk_records: int | None = None) -> list[Result]:
-    """Simulate several seeds of one scenario in one vectorised integration.
+                   stream_to: str | Path | None = None, chunk_records: int | None = None,
+                   mode: str | None = None) -> list[Result]:
+    """Simulate several seeds of one scenario in one compiled integration (threads own whole samples).
 
     Parameters
     ----------
@@ -194,7 +139,6 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
         One sample per seed; initial states come from ``numpy.random.default_rng(seed)``.
     dt, t_end, integrator, record_every, backend : optional
         Override the scenario's ``simulation`` table (the override is part of the stored scenario).
-        ``backend``: ``"numpy"`` (reference), ``"numba"`` (compiled, :mod:`cftlab.fast`) or ``"auto"``.
     progress : bool or callable, optional
         Show a progress bar on runs longer than a second (default: when stderr is a terminal); a
         callable is called as ``progress(t)`` after every chunk instead.
@@ -207,7 +151,9 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
         says ``interrupted`` or ``diverged`` and whose ``last_time`` is the last recorded time. The
         returned Result reads the file lazily.
     chunk_records : int, optional
-        Recorded points per chunk (default 100, or fewer for large networks).
+        Recorded points per kernel call (default 100, or fewer for large networks).
+    mode : {"serial", "samples", "robots"}, optional
+        Threading of the kernel (default: chosen from the batch and network size).
 
     Raises
     ------
@@ -225,48 +171,52 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
     s = sc.simulation
     n = n_steps(s.t_end, s.dt)
     stride = n_steps(s.record_every, s.dt, "record_every")
-    engine_name = choose_backend(s.backend, model)
-    engine = _FastEngine(model, s.integrator, s.dt, n) if engine_name == "numba" else \
-        _NumpyEngine(model, s.integrator, s.dt)
+    if model.leaders.has_table:
+        model.leaders.tabulate(s.t_end, s.dt / 2)
     draws = [(initial or sc.sample_initial)(seed) for seed in seeds]
     X = np.ascontiguousarray(np.stack([model.initial_state(*dr) for dr in draws]))
     if not np.isfinite(X).all():
         raise model.diverged(0.0, X, seeds)
+    lay = model.layout
+    per_record = lay.n_robots * (lay.n_rec + len(SIGNALS) * lay.dof) * 4 * len(seeds)
     if chunk_records is None:
-        chunk_records = int(max(1, min(100, 2e8 / (8 * X.size * 4))))
-    rec = _Recorder(model, engine.signals)
-    rec.add(0.0, X)
+        chunk_records = int(max(1, min(100, 2e8 / per_record)))
+    n_total = model.n_records(0, n, stride, True)
+    recs = _Records(model, chunk_records + 1 if stream_to is not None else n_total, len(seeds))
     toml_text = sc.to_toml()
     if callable(progress):
         bar: Any = progress
     else:
         bar = _Progress(s.t_end, f"{sc.name} x{len(seeds)}" if len(seeds) > 1 else sc.name,
                         sys.stderr.isatty() if progress is None else progress)
-    writer = _StreamWriter(Path(stream_to), model, sc, seeds[0], toml_text, draws[0], engine_name) \
+    writer = _StreamWriter(Path(stream_to), model, sc, seeds[0], toml_text, draws[0]) \
         if stream_to is not None else None
+    mode = mode or model.choose_mode(len(seeds))
     t0 = _time.perf_counter()
     k = 0
-    parts: list[tuple[np.ndarray, dict[str, np.ndarray]]] = []
     status = "interrupted"
     try:
         while k < n:
-            nst = min(stride * chunk_records, n - k)
-            recs, fail = engine.advance(X, k, nst, stride)
-            first = k // stride + 1
-            for j, Xr in enumerate(recs):
-                rec.add((first + j) * stride * s.dt, Xr)
-            if fail >= 0:
+            k1 = min(k + stride * chunk_records, n)
+            final = k1 == n
+            REC, RSIG, RLEAD, FAIL = model.run(X, k, k1, s.dt, stride, final, mode)
+            first = -(-k // stride)
+            ts = (first + np.arange(REC.shape[0])) * stride * s.dt
+            bad = np.flatnonzero(FAIL >= 0)
+            if bad.size:
+                f = int(FAIL[bad].min())
+                count = model.n_records(k, f, stride, False)
+                recs.add(ts, REC, RSIG, RLEAD, count)
                 status = "diverged"
-                if writer is not None and len(rec):
-                    writer.append(*rec.buffers())
-                raise model.diverged(fail * s.dt, X, seeds)
-            k += nst
+                if writer is not None and recs.n:
+                    writer.append(*recs.view())
+                b = int(bad[np.argmin(FAIL[bad])])
+                raise model.diverged(f * s.dt, X[b:b + 1], [seeds[b]])
+            recs.add(ts, REC, RSIG, RLEAD, REC.shape[0])
+            k = k1
             if writer is not None:
-                writer.append(*rec.buffers())
-                rec.clear()
-            elif len(rec) >= chunk_records:
-                parts.append(rec.buffers())
-                rec.clear()
+                writer.append(*recs.view())
+                recs.n = 0
             bar(k * s.dt)
         status = "complete"
     finally:
@@ -277,28 +227,27 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
     wall = _time.perf_counter() - t0
     if writer is not None:  # read lazily: the point of streaming is bounded memory
         return [Result.load(writer.path, lazy=True)]
-    if len(rec):
-        parts.append(rec.buffers())
-    ts = np.concatenate([p[0] for p in parts])
-    buf = {key: np.concatenate([p[1][key] for p in parts], axis=0 if key in LEADER_KEYS else 1)
-           for key in parts[0][1]}
-    return [Result(_dataset(model, sc, ts, buf, b, seed, wall, toml_text, draws[b], engine_name))
+    ts, rec, sig, lead = recs.view()
+    return [Result(_dataset(model, sc, ts, rec[:, b], sig[:, b], lead, seed, wall, toml_text, draws[b], len(seeds)))
             for b, seed in enumerate(seeds)]
 
 
 class _StreamWriter:
     """Appends chunks of one sample to a NetCDF4 file with an unlimited time dimension."""
 
-    def __init__(self, path: Path, model, sc: Scenario, seed: int, toml_text: str, draw, backend: str) -> None:
+    def __init__(self, path: Path, model, sc: Scenario, seed: int, toml_text: str, draw) -> None:
         self.path, self.model, self.sc, self.seed = path, model, sc, seed
-        self.toml_text, self.draw, self.backend = toml_text, draw, backend
+        self.toml_text, self.draw = toml_text, draw
         self.n = 0
         self.last_time: float | None = None
         path.parent.mkdir(parents=True, exist_ok=True)
         path.unlink(missing_ok=True)
 
-    def append(self, ts: np.ndarray, buf: dict[str, np.ndarray]) -> None:
-        ds = _dataset(self.model, self.sc, ts, buf, 0, self.seed, 0.0, self.toml_text, self.draw, self.backend)
+    def append(self, ts: np.ndarray, rec: np.ndarray, sig: np.ndarray, lead: np.ndarray) -> None:
+        if not len(ts):
+            return
+        ds = _dataset(self.model, self.sc, ts, rec[:, 0], sig[:, 0], lead, self.seed, 0.0, self.toml_text,
+                      self.draw, 1)
         if self.n == 0:
             ds.attrs.update(status="running", last_time=float(ts[-1]))
             ds.to_netcdf(self.path, engine="netcdf4", unlimited_dims=["time"])
@@ -335,32 +284,39 @@ def simulate(scenario: Scenario | str, seed: int | None = None, **kwargs: Any) -
     return simulate_batch(sc, [sc.simulation.seed if seed is None else seed], **kwargs)[0]
 
 
-def _dataset(model, sc: Scenario, ts: np.ndarray, B: dict[str, np.ndarray], b: int, seed: int, wall: float,
-             toml_text: str, draw: tuple[np.ndarray, ...], backend: str) -> xr.Dataset:
+def _dataset(model, sc: Scenario, ts: np.ndarray, rec: np.ndarray, sig: np.ndarray, lead: np.ndarray, seed: int,
+             wall: float, toml_text: str, draw: tuple[np.ndarray, ...], batch: int) -> xr.Dataset:
+    """The result Dataset of one sample from its float32 records (views, no copies)."""
     from . import __version__
 
     topo = model.topology
-    N, d, m = model.layout.n_robots, model.layout.dof, model.layout.n_neurons
-    robots = np.arange(N) + topo.index_base
+    lay = model.layout
+    d = lay.dof
+    robots = np.arange(lay.n_robots) + topo.index_base
     leaders = np.arange(len(model.leaders)) + topo.index_base
-    c = model.cluster_of
     rd = ("time", "robot", "axis")
     data: dict[str, Any] = {}
-    for k in ("q", "qd", "xhat", "vhat", "ahat", *SIGNAL_KEYS):
-        data[k] = (rd, B[k][b])
-    data["Khat"] = (("time", "robot", "neuron", "axis"), B["Khat"][b])
-    data["varpi"] = (("time", "robot"), B["varpi"][b])
-    for k in LEADER_KEYS:
-        data[k] = (("time", "leader", "axis"), B[k])
-    x0r, v0r, a0r = B["x0"][:, c], B["v0"][:, c], B["a0"][:, c]
-    r = model.offsets
-    data["e"] = (rd, B["q"][b] - r - x0r)
-    data["ed"] = (rd, B["qd"][b] - v0r)
-    data["xtilde"] = (rd, B["xhat"][b] - x0r)
-    data["vtilde"] = (rd, B["vhat"][b] - v0r)
-    data["atilde"] = (rd, B["ahat"][b] - a0r)
-    data["offsets"] = (("robot", "axis"), r)
-    data["cluster"] = (("robot",), c + topo.index_base)
+    for name, pos, shp in lay.rec_fields:
+        size = int(np.prod(shp, dtype=int))
+        block = rec[:, :, pos:pos + size]
+        if name == "xi":
+            for j, k in enumerate(("xhat", "vhat", "ahat")):
+                data[k] = (rd, block[:, :, j * d:(j + 1) * d])
+        elif shp == ():
+            data[name] = (("time", "robot"), block[:, :, 0])
+        elif name == "Khat":
+            data[name] = (("time", "robot", "neuron", "axis"), block.reshape(len(ts), lay.n_robots, *shp))
+        elif len(shp) == 1 and shp[0] == d:
+            data[name] = (rd, block)
+        else:
+            dims = tuple(f"{name}_dim{j}" for j in range(len(shp)))
+            data[name] = (("time", "robot", *dims), block.reshape(len(ts), lay.n_robots, *shp))
+    for j, k in enumerate(SIGNALS):
+        data[k] = (rd, sig[:, :, j])
+    for j, k in enumerate(LEADER_KEYS):
+        data[k] = (("time", "leader", "axis"), lead[:, :, j])
+    data["offsets"] = (("robot", "axis"), model.offsets)
+    data["cluster"] = (("robot",), model.cluster_of + topo.index_base)
     data["q_initial"] = (("robot", "axis"), draw[0])
     data["qd_initial"] = (("robot", "axis"), draw[1])
     s = sc.simulation
@@ -369,18 +325,26 @@ def _dataset(model, sc: Scenario, ts: np.ndarray, B: dict[str, np.ndarray], b: i
         "scenario_name": sc.name, "scenario_source": sc.source, "scenario_toml": toml_text,
         "seed": int(seed), "integrator": s.integrator, "dt": float(s.dt),
         "record_every": float(s.record_every), "t_end": float(s.t_end), "last_time": float(ts[-1]),
-        "status": "complete", "backend": backend,
+        "status": "complete", "backend": "numba", "robot_model": sc.robots.model, "dof": int(d),
+        "controller": sc.controller.kind, "record_precision": "float32",
         "cftlab_version": __version__, "graph_convention": GRAPH_CONVENTION,
         "index_base": int(topo.index_base), "created": datetime.now(UTC).isoformat(timespec="seconds"),
-        "wall_time_s": float(wall), "batch_size": int(B["q"].shape[0]),
+        "wall_time_s": float(wall), "batch_size": int(batch),
         "initial_state": "numpy.random.default_rng(seed): q ~ U(initial.q), then qd ~ U(initial.qd)",
     }
-    ds = xr.Dataset(data, coords={"time": np.asarray(ts, float), "robot": robots, "axis": np.arange(1, d + 1),
-                                  "neuron": np.arange(1, m + 1), "leader": leaders}, attrs=attrs)
+    coords: dict[str, Any] = {"time": np.asarray(ts, float), "robot": robots, "axis": np.arange(1, d + 1),
+                              "leader": leaders}
+    if lay.n_neurons:
+        coords["neuron"] = np.arange(1, lay.n_neurons + 1)
+    ds = xr.Dataset(data, coords=coords, attrs=attrs)
     units = {"q": "rad", "qd": "rad/s", "tau": "N m", "tau1": "N m", "tau2": "N m", "psi": "N m",
              "F": "N m", "eps": "N m", "e": "rad", "ed": "rad/s", "time": "s"}
     for k, u in units.items():
-        ds[k].attrs["units"] = u
+        if k in ds:
+            ds[k].attrs["units"] = u
+    if "Khat_norm" in ds:
+        ds["Khat_norm"].attrs["long_name"] = "Frobenius norm of the RBF weights K_hat (simulation.record_khat = "\
+                                             "true records K_hat itself)"
     return ds
 
 

@@ -43,8 +43,8 @@ def _initial(model, magnitude: float):
 def _one_magnitude(scenario_toml: str, k: float, seeds: list[int], observer_tol: float) -> list[dict[str, Any]]:
     import tomllib
 
+    from .config import Scenario
     from .metrics import observer_convergence_time, tracking_time
-    from .scenario import Scenario
     from .simulation import simulate_batch_tolerant
 
     sc = Scenario.from_dict(tomllib.loads(scenario_toml), source="study")
@@ -70,7 +70,7 @@ def fixed_time_study(scenario: Any, ks: Sequence[float] = (-2, -1, 0, 1, 2, 3), 
                      observer_tol: float = 1e-2, workers: int = 1, progress: bool = True) -> dict[str, Any]:
     """Run the study; returns ``{"rows": [...], "per_magnitude": [...], "bounds": {...}, "verdict": str}``."""
     from .bounds import paper_times
-    from .scenario import load_scenario
+    from .config import load_scenario
     from .simulation import StepBar
     from .sweep import sample_seeds
 

@@ -65,7 +65,7 @@ def _split_top(raw: str) -> list[str]:
 
 def parse_grid(items: Iterable[str]) -> list[tuple[str, list[Any]]]:
     """``["a.b=1,2", "c=[0,1]"]`` -> ``[("a.b", [1, 2]), ("c", [[0, 1]])]`` (values read as TOML)."""
-    from .scenario import parse_override
+    from .config import parse_override
 
     grid: list[tuple[str, list[Any]]] = []
     for item in items:
@@ -128,7 +128,7 @@ class SweepPlan:
 def _scenario_for(scenario_toml: str, point: dict[str, Any]):
     import tomllib
 
-    from .scenario import Scenario
+    from .config import Scenario
 
     sc = Scenario.from_dict(tomllib.loads(scenario_toml), source="sweep")
     return sc.with_overrides(point) if point else sc
@@ -200,7 +200,7 @@ def run_sweep(scenario: Any, samples: int, seed: int, out: str | os.PathLike[str
     dict
         ``{"done": n, "failed": n, "computed": n, "skipped": n, "wall_s": t, "samples_per_min": r}``.
     """
-    from .scenario import load_scenario
+    from .config import load_scenario
 
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     grid = list(grid or [])

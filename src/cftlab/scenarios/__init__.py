@@ -92,7 +92,7 @@ def generate(n_clusters: int, robots_per_cluster: int, seed: int = 0, **kwargs: 
     t_end : float, optional
         Horizon (default 10 s).
     """
-    from ..scenario import Scenario
+    from ..config import Scenario
 
     return Scenario.from_dict(generate_dict(n_clusters, robots_per_cluster, seed, **kwargs),
                               source=f"generate({n_clusters}, {robots_per_cluster}, seed={seed})")

@@ -1,0 +1,68 @@
+"""Assembly of a validated scenario into the engine's :class:`~cftlab.engine.assemble.System`."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..errors import RuleError, ScenarioError
+
+__all__ = ["build_system", "sample_initial", "topology"]
+
+
+def topology(sc: Any) -> Any:
+    """The scenario's :class:`~cftlab.graph.Topology`."""
+    from ..graph import Topology
+
+    g = sc.graph
+    return Topology.from_edges(g.n_robots, [tuple(e) for e in g.edges], {int(i): b for i, b in g.pinning},
+                               g.clusters, index_base=g.index_base)
+
+
+def _part(key: str, make: Any) -> Any:
+    try:
+        return make()
+    except RuleError as exc:
+        raise ScenarioError(f"{key}.{exc.key}" if key else exc.key, exc.message) from None
+
+
+def build_system(sc: Any, check_graph: bool = True) -> Any:
+    """Assemble the closed loop (the graph's assumptions are checked unless ``check_graph=False``)."""
+    from .. import registry
+    from ..engine.assemble import System
+    from ..model.actuator import Actuator
+    from ..model.disturbance import Disturbance
+    from ..model.leaders import LeaderSet
+    from ..model.observer import FixedTimeObserver
+
+    topo = topology(sc)
+    if check_graph:
+        topo.check()
+    N = sc.graph.n_robots
+    robot = registry.ROBOTS[sc.robots.model]
+    d = robot.dof
+    plant = _part("robots.true", lambda: robot.from_config(sc.robots.true, N, sc.robots.g))
+    nominal = _part("robots.nominal", lambda: robot.from_config(sc.robots.nominal, N, sc.robots.g))
+    leaders = _part("leaders", lambda: LeaderSet(sc.leaders, d))
+    c = sc.controller
+    spec = registry.CONTROLLERS[c.kind]
+    sub = getattr(c, spec.table) if spec.table else None
+    ctrl = _part("controller", lambda: spec.build(c, sub, N, d))
+    dist = _part("disturbance", lambda: Disturbance(sc.disturbance, dof=d))
+    s = sc.simulation
+    record = {"Khat": "full" if s.record_khat else "norm"}
+    return System(topo, leaders, plant, nominal, np.asarray(sc.formation.offsets, float),
+                  FixedTimeObserver(sc.observer), ctrl, Actuator(sc.actuator), dist, s.integrator, record)
+
+
+def sample_initial(sc: Any, seed: int | np.random.SeedSequence) -> tuple[np.ndarray, np.ndarray]:
+    """``(q0, qd0)`` drawn uniformly from ``initial.q`` and ``initial.qd`` (q first, then qd), shape (N, d)."""
+    from .. import registry
+
+    rng = np.random.default_rng(seed)
+    N = sc.graph.n_robots
+    d = registry.ROBOTS[sc.robots.model].dof
+    q0 = rng.uniform(sc.initial.q[0], sc.initial.q[1], size=(N, d))
+    qd0 = rng.uniform(sc.initial.qd[0], sc.initial.qd[1], size=(N, d))
+    return q0, qd0

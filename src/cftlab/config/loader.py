@@ -1,0 +1,172 @@
+"""Loading scenarios: packaged names or TOML files, ``--set key.path=value`` overrides, one-line errors.
+
+Every error names the key path, the value and the rule: pydantic's errors are reduced to their first
+problem, and a part's :class:`~cftlab.errors.RuleError` gets the path of the table it was raised in.
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
+
+from ..errors import RuleError, ScenarioError
+
+__all__ = ["apply_overrides", "from_dict", "load_scenario", "packaged_scenarios", "parse_override"]
+
+
+def from_dict(data: dict[str, Any], source: str = "<memory>") -> Any:
+    """Validate a raw mapping into a scenario (schema, then the cross-table rules)."""
+    from .schema import scenario_model
+
+    _import_plugins(data)
+    model = scenario_model()
+    try:
+        sc = model.model_validate(data)
+    except ValidationError as exc:
+        raise _first_error(exc, source) from None
+    sc._source = source
+    bad = sc.cross_check()
+    if bad:
+        raise ScenarioError(*bad[0])
+    return sc
+
+
+def _import_plugins(data: dict[str, Any]) -> None:
+    """Import the modules listed in ``plugins`` (they register their parts) before the schema is built."""
+    import importlib
+
+    plugins = data.get("plugins", [])
+    if not isinstance(plugins, list) or not all(isinstance(p, str) for p in plugins):
+        raise ScenarioError("plugins", f"= {_short(plugins)}: expected a list of module names")
+    for k, name in enumerate(plugins):
+        try:
+            importlib.import_module(name)
+        except Exception as exc:
+            raise ScenarioError(f"plugins.{k}", f"= {name!r}: cannot import ({type(exc).__name__}: {exc})") from None
+
+
+_UNION_TAGS = {"circle", "sinusoid", "polynomial", "python"}
+
+
+def _clean_loc(loc: tuple[Any, ...]) -> str:
+    """Key path of a pydantic error location, without union-member tags."""
+    parts: list[str] = []
+    for i, p in enumerate(loc):
+        p = str(p)
+        if i > 0 and str(loc[i - 1]).isdigit() and p in _UNION_TAGS:
+            continue
+        if not (p.isidentifier() or p.isdigit()):
+            continue
+        parts.append(p)
+    return ".".join(parts)
+
+
+def _first_error(exc: ValidationError, source: str) -> ScenarioError:
+    errs = exc.errors(include_url=False)
+    keys = list(dict.fromkeys(_clean_loc(e["loc"]) for e in errs))
+    e = errs[0]
+    key = _clean_loc(e["loc"])
+    more = f" (and {len(keys) - 1} more problem{'s' if len(keys) > 2 else ''})" if len(keys) > 1 else ""
+    err = e.get("ctx", {}).get("error") if isinstance(e.get("ctx"), dict) else None
+    if isinstance(err, RuleError):
+        full = f"{key}.{err.key}" if key else err.key
+        return ScenarioError(full, f"{err.message}{more} (in {source})")
+    if e["type"] == "value_error" and err is not None:
+        return ScenarioError(key or "<root>", f"{err}{more} (in {source})")
+    msg = e["msg"]
+    if e["type"] == "extra_forbidden":
+        msg = "unknown key (not part of the scenario schema)"
+    elif e["type"] == "missing":
+        msg = "required key is missing"
+    elif key.endswith("rbf.width"):
+        msg = "expected a number > 0 or 'haykin'"
+    shown = "" if e["type"] == "missing" else f"= {_short(e.get('input'))}: "
+    return ScenarioError(key or "<root>", f"{shown}{msg}{more} (in {source})")
+
+
+def _short(v: Any) -> str:
+    s = repr(v)
+    return s if len(s) <= 60 else s[:57] + "..."
+
+
+def packaged_scenarios() -> list[str]:
+    """Names of the scenarios shipped with cftlab."""
+    root = resources.files("cftlab") / "scenarios"
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def load_scenario(name_or_path: str | Path, overrides: list[str] | dict[str, Any] | None = None) -> Any:
+    """Load a packaged scenario by name (``"paper"``) or a TOML file by path, then apply overrides."""
+    text, source = _read(name_or_path)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError("", f"{source}: not valid TOML ({exc})") from None
+    if overrides:
+        data = apply_overrides(data, overrides)
+    return from_dict(data, source=source)
+
+
+def _read(name_or_path: str | Path) -> tuple[str, str]:
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists() or "/" in str(name_or_path):
+        if not p.is_file():
+            raise ScenarioError("", f"scenario file {str(p)!r} does not exist")
+        try:
+            return p.read_text(), str(p)
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ScenarioError("", f"scenario file {str(p)!r} cannot be read ({exc})") from None
+    name = str(name_or_path)
+    avail = packaged_scenarios()
+    if name not in avail:
+        raise ScenarioError("", f"scenario {name!r}: no packaged scenario of that name and no such file "
+                            f"(packaged: {', '.join(avail)})")
+    return (resources.files("cftlab") / "scenarios" / f"{name}.toml").read_text(), f"packaged:{name}"
+
+
+def parse_override(item: str) -> tuple[list[str], Any]:
+    """``"a.b.2=value"`` -> ``(["a", "b", "2"], value)`` with the value read as a TOML value (else a string)."""
+    if "=" not in item:
+        raise ScenarioError("--set", f"{item!r}: expected key.path=value")
+    key, _, raw = item.partition("=")
+    key = key.strip()
+    if not key or any(not p for p in key.split(".")):
+        raise ScenarioError("--set", f"{item!r}: empty key path")
+    raw = raw.strip()
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key.split("."), value
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str] | dict[str, Any]) -> dict[str, Any]:
+    """Return a deep copy of ``data`` with each override set (key paths with dots, list indices as numbers)."""
+    out = copy.deepcopy(data)
+    items = ([parse_override(s) for s in overrides] if isinstance(overrides, list)
+             else [(k.split("."), v) for k, v in overrides.items()])
+    for path, value in items:
+        cur: Any = out
+        for i, part in enumerate(path):
+            last = i == len(path) - 1
+            where = ".".join(path[: i + 1])
+            if isinstance(cur, list):
+                if not part.isdigit() or int(part) >= len(cur):
+                    raise ScenarioError(where, f"list index {part!r} out of range (length {len(cur)})")
+                if last:
+                    cur[int(part)] = value
+                else:
+                    cur = cur[int(part)]
+            elif isinstance(cur, dict):
+                if last:
+                    cur[part] = value
+                else:
+                    cur = cur.setdefault(part, {})
+            else:
+                raise ScenarioError(where, f"cannot set a key inside a value of type {type(cur).__name__}")
+    return out

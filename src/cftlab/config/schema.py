@@ -1,0 +1,268 @@
+"""The scenario schema: the part configurations (each defined, with its rules, in its part's file) composed
+into one document, plus the rules that span several tables (checked here only).
+
+The schema depends on the registered kinds (controllers, robots, leaders), so :func:`scenario_model` builds it
+from the registries and rebuilds it when a kind is registered.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import Field, PrivateAttr, ValidationError, ValidationInfo, create_model, field_validator, model_validator
+
+from .. import registry
+from ..engine.part import Config
+from ..engine.tableau import TABLEAUX
+from ..errors import RuleError
+from ..model.actuator import ActuatorConfig
+from ..model.disturbance import DisturbanceConfig
+from ..model.local.hfna import HFNAConfig
+from ..model.observer import ObserverConfig
+
+__all__ = ["ControllerBase", "GraphCfg", "InitialCfg", "ScenarioBase", "SimulationCfg", "scenario_model"]
+
+PosFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Pair = Annotated[list[Finite], Field(min_length=2, max_length=2)]
+
+
+class SimulationCfg(Config):
+    t_end: PosFloat = 15.0
+    dt: PosFloat = 5e-4
+    integrator: str = "rk4"
+    record_every: PosFloat = 0.01
+    seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
+    backend: str = "auto"
+    record_khat: bool = False
+
+    @field_validator("integrator")
+    @classmethod
+    def _integrator(cls, v: str) -> str:
+        if v not in TABLEAUX:
+            raise ValueError(f"= {v!r}: expected one of {', '.join(repr(k) for k in TABLEAUX)}")
+        return v
+
+    @field_validator("backend")
+    @classmethod
+    def _backend(cls, v: str) -> str:
+        if v == "numpy":
+            raise ValueError("= 'numpy': the numpy engine was removed; every run uses the compiled engine "
+                             "(delete the key or write 'auto')")
+        if v not in ("auto", "numba"):
+            raise ValueError(f"= {v!r}: expected 'auto' or 'numba'")
+        return v
+
+
+class GraphCfg(Config):
+    index_base: Literal[0, 1] = 1
+    n_robots: Annotated[int, Field(gt=0)]
+    clusters: list[list[int]]
+    edges: list[Annotated[list[float], Field(min_length=3, max_length=3)]]
+    pinning: list[Annotated[list[float], Field(min_length=2, max_length=2)]]
+
+
+class FormationCfg(Config):
+    offsets: list[list[Finite]]
+
+
+class InitialCfg(Config):
+    q: Pair = Field(default_factory=lambda: [-5.0, 5.0])
+    qd: Pair = Field(default_factory=lambda: [-0.2, 0.2])
+
+    @model_validator(mode="after")
+    def _ordered(self) -> InitialCfg:
+        for name in ("q", "qd"):
+            lo, hi = getattr(self, name)
+            if lo > hi:
+                raise RuleError(name, f"= [{lo}, {hi}]: expected [low, high] with low <= high")
+        return self
+
+
+class ControllerBase(HFNAConfig):
+    """The ``controller`` table: ``kind``, the HFNA gains at the top level (shared by the sliding-mode kinds:
+    ``beta``, ``sign``, ``boundary_layer``), one sub-table per other kind (``pd``, ``ntsm``, ...)."""
+
+    kind: str = "hfna"
+
+    @field_validator("kind")
+    @classmethod
+    def _kind(cls, v: str) -> str:
+        if v not in registry.CONTROLLERS:
+            raise ValueError(f"= {v!r}: unknown controller (known: {', '.join(registry.CONTROLLERS)})")
+        return v
+
+    def hfna_config(self) -> HFNAConfig:
+        return HFNAConfig(**{k: getattr(self, k) for k in HFNAConfig.model_fields})
+
+
+class RobotsBase(Config):
+    """``robots``: the registered model, g, and the ``true`` and ``nominal`` parameter tables, each validated by
+    the model's own ``Config``."""
+
+    model: str = "two_link"
+    g: Finite = 9.8
+    true: Any
+    nominal: Any
+
+    @field_validator("model")
+    @classmethod
+    def _model(cls, v: str) -> str:
+        if v not in registry.ROBOTS:
+            raise ValueError(f"= {v!r}: unknown robot model (known: {', '.join(registry.ROBOTS)})")
+        return v
+
+    @field_validator("true", "nominal")
+    @classmethod
+    def _table(cls, v: Any, info: ValidationInfo) -> Any:
+        robot = registry.ROBOTS.get(info.data.get("model", "two_link"))
+        if robot is None:
+            return v
+        if isinstance(v, robot.Config):
+            return v
+        try:
+            return robot.Config.model_validate(v)
+        except ValidationError as exc:
+            e = exc.errors(include_url=False)[0]
+            key = ".".join(str(p) for p in e["loc"]) or "<table>"
+            if e["type"] == "missing":
+                raise RuleError(key, "required key is missing") from None
+            if e["type"] == "extra_forbidden":
+                raise RuleError(key, f"= {e.get('input')!r}: unknown key (not part of the "
+                                f"{info.data.get('model')} table)") from None
+            err = e.get("ctx", {}).get("error")
+            if isinstance(err, RuleError):
+                raise RuleError(f"{key}.{err.key}" if key != "<table>" else err.key, err.message) from None
+            raise RuleError(key, f"= {e.get('input')!r}: {e['msg']}") from None
+
+
+class ScenarioBase(Config):
+    """Fields and cross-table rules common to every schema version."""
+
+    name: str = "unnamed"
+    description: str = ""
+    plugins: list[str] = Field(default_factory=list)  # modules imported first: they register their own parts
+    simulation: SimulationCfg = Field(default_factory=SimulationCfg)
+    graph: GraphCfg
+    formation: FormationCfg
+    disturbance: DisturbanceConfig = Field(default_factory=DisturbanceConfig)
+    actuator: ActuatorConfig = Field(default_factory=ActuatorConfig)
+    observer: ObserverConfig = Field(default_factory=ObserverConfig)
+    initial: InitialCfg = Field(default_factory=InitialCfg)
+
+    _source: str = PrivateAttr(default="<memory>")
+
+    @property
+    def dof(self) -> int:
+        return int(registry.ROBOTS[self.robots.model].dof)  # type: ignore[attr-defined]
+
+    def cross_check(self) -> list[tuple[str, str]]:
+        """Rules spanning tables: ``[(key, message)]`` of the first violation (empty when valid)."""
+        g = self.graph
+        N, base = g.n_robots, g.index_base
+        for k, c in enumerate(g.clusters):
+            if not c:
+                return [(f"graph.clusters.{k}", f"cluster {k + base} is empty; every cluster needs a robot")]
+        leaders = self.leaders  # type: ignore[attr-defined]
+        if len(leaders) != len(g.clusters):
+            return [("leaders", f"{len(leaders)} leaders given for {len(g.clusters)} clusters; "
+                     "expected one leader per cluster")]
+        d = self.dof
+        off = self.formation.offsets
+        if len(off) != N:
+            return [("formation.offsets", f"{len(off)} offsets given for graph.n_robots = {N}; "
+                     "expected one offset per robot")]
+        for i, o in enumerate(off):
+            if len(o) != d:
+                return [(f"formation.offsets.{i}", f"= {o}: expected d = {d} values (one per joint of "
+                         f"robots.model = {self.robots.model!r})")]  # type: ignore[attr-defined]
+        for which in ("true", "nominal"):
+            tab = getattr(self.robots, which)  # type: ignore[attr-defined]
+            for key, v in tab.model_dump().items():
+                if isinstance(v, list) and len(v) not in (1, N):
+                    return [(f"robots.{which}.{key}", f"{len(v)} values given; expected 1 or graph.n_robots = {N}")]
+        c = self.controller  # type: ignore[attr-defined]
+        if isinstance(c.beta, list) and len(c.beta) != N:
+            return [("controller.beta", f"{len(c.beta)} values given; expected a number or {N} values")]
+        s = self.simulation
+        from ..engine.tableau import n_steps
+
+        for what, span in (("t_end", s.t_end), ("record_every", s.record_every)):
+            try:
+                n_steps(span, s.dt, what)
+            except Exception as exc:
+                return [("simulation", str(exc))]
+        if s.record_every < s.dt * (1 - 1e-9):
+            return [("simulation.record_every", f"= {s.record_every}: expected >= dt = {s.dt}")]
+        return []
+
+
+_CACHE: dict[int, type] = {}
+
+
+def scenario_model() -> type:
+    """The pydantic model of a scenario for the kinds registered now."""
+    v = registry.version()
+    if v in _CACHE:
+        return _CACHE[v]
+    subs: dict[str, Any] = {}
+    for spec in registry.CONTROLLERS.values():
+        if spec.table and spec.config is not None:
+            subs[spec.table] = (spec.config, Field(default_factory=spec.config))
+    controller = create_model("ControllerCfg", __base__=ControllerBase, **subs)
+    leader_types = tuple(cls.Config for cls in registry.LEADERS.values())
+    union: Any = leader_types[0]
+    for t in leader_types[1:]:
+        union = union | t
+    leader = Annotated[union, Field(discriminator="kind")] if len(leader_types) > 1 else union
+    model = create_model("Scenario", __base__=ScenarioBase,
+                         leaders=(Annotated[list[leader], Field(min_length=1)], ...),  # type: ignore[valid-type]
+                         robots=(RobotsBase, ...),
+                         controller=(controller, Field(default_factory=controller)))
+    model.__doc__ = "A complete, validated scenario (see scenarios/paper.toml for every key)."
+    _CACHE[v] = model
+    return model
+
+
+def _scenario_methods() -> None:
+    """Construction, serialisation and assembly methods of every scenario model (kept apart from the fields)."""
+    from .build import build_system, sample_initial, topology
+    from .loader import apply_overrides, from_dict
+
+    def from_dict_(cls: type, data: dict[str, Any], source: str = "<memory>") -> ScenarioBase:
+        """Validate a raw mapping; raises :class:`~cftlab.errors.ScenarioError` naming the first problem."""
+        return from_dict(data, source)
+
+    def to_dict(self: ScenarioBase) -> dict[str, Any]:
+        """The scenario as a plain mapping. Sub-tables of plugin controllers other than the chosen one are left
+        out, and the chosen kind's module is listed in ``plugins``, so the text loads in a fresh process."""
+        from .. import registry
+
+        out = self.model_dump(mode="python", exclude_none=True)
+        kind = out["controller"]["kind"]
+        for spec in registry.CONTROLLERS.values():
+            if spec.table and not spec.module.startswith("cftlab") and spec.kind != kind:
+                out["controller"].pop(spec.table, None)
+        mod = registry.CONTROLLERS[kind].module
+        if not mod.startswith("cftlab") and mod not in out["plugins"]:
+            out["plugins"] = [*out["plugins"], mod]
+        return out
+
+    def to_toml(self: ScenarioBase) -> str:
+        """The fully resolved scenario as TOML text (stored in every result)."""
+        import tomli_w
+
+        return tomli_w.dumps(self.to_dict())
+
+    def with_overrides(self: ScenarioBase, overrides: list[str] | dict[str, Any]) -> ScenarioBase:
+        """A new scenario with ``key.path=value`` overrides applied and validated again."""
+        return from_dict(apply_overrides(self.to_dict(), overrides), self._source)
+
+    ScenarioBase.from_dict = classmethod(from_dict_)  # type: ignore[attr-defined]
+    ScenarioBase.to_dict = to_dict  # type: ignore[attr-defined]
+    ScenarioBase.to_toml = to_toml  # type: ignore[attr-defined]
+    ScenarioBase.with_overrides = with_overrides  # type: ignore[attr-defined]
+    ScenarioBase.source = property(lambda self: self._source)  # type: ignore[attr-defined]
+    ScenarioBase.topology = topology  # type: ignore[attr-defined]
+    ScenarioBase.build = build_system  # type: ignore[attr-defined]
+    ScenarioBase.sample_initial = sample_initial  # type: ignore[attr-defined]

@@ -1,0 +1,1 @@
+"""System assembly and solvers: state layout, integrator tableaux, kernel generation."""

@@ -1,0 +1,519 @@
+r"""The closed loop assembled from its parts, compiled as one kernel per configuration (docs/design.md).
+
+State (one flat vector per sample, block-major, each block robot-contiguous): ``q`` (N, d), ``qd`` (N, d)
+(plant, eq. (2)); ``xi`` (N, 3, d) = col(x_hat, v_hat, a_hat) (observer, eq. (7)); ``ctrl`` (N, n_c) = the
+controller's declared blocks, robot-major (HFNA: ``Khat`` (m, d) then ``varpi``). A leading batch axis carries
+independent samples.
+
+The engine-level equations, written once here (docs/model.md §5-§6):
+
+* neighbourhood errors :math:`\Phi_i=\sum_j l_{ij}\xi_j+b_i(\xi_i-\gamma_{0,k(i)})` (CSR Laplacian);
+* local errors :math:`\hat e_i=q_i-r_i-\hat x_i`, :math:`\dot{\hat e}_i=\dot q_i-\hat v_i`;
+* bias forces :math:`h=C(q,\dot q)\dot q+g(q)` of the true and nominal models;
+* plant :math:`M\ddot q=\psi(\tau)-h-d(t)`;
+* lumped uncertainty :math:`F_i=M_{i0}\ddot q_i+h_{i0}-\tau_i` (so that the nominal model plus F reproduces the
+  plant) and the NN approximation error :math:`\varepsilon_i=F_i-\hat K_i^{\mathsf T}\varphi_i` (Fig. 10).
+
+:func:`kernel_source` expands ``kernel.tmpl`` with the configuration's sizes and laws; the result is cached
+on disk by :mod:`cftlab.engine.codegen`.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from functools import cached_property
+from importlib import resources
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import ConfigError, SimulationDiverged
+from .linalg import solve_default
+from .tableau import TABLEAUX, Tableau
+
+__all__ = ["SIGNALS", "StateLayout", "System"]
+
+Arr = NDArray[np.float64]
+SIGNALS = ("s", "e_hat", "ed_hat", "tau", "tau1", "tau2", "psi", "F", "eps", "e", "ed", "xtilde", "vtilde", "atilde")
+
+_ROBOT = """\
+ci = cl[i]
+bx = oxi + i * 3 * D
+for k in range(D):
+    q[k] = Y[oq + i * D + k]
+    qd[k] = Y[oqd + i * D + k]
+for r_ in range(3):
+    for k in range(D):
+        acc = 0.0
+        for p_ in range(indptr[i], indptr[i + 1]):
+            acc += ldata[p_] * Y[oxi + indices[p_] * 3 * D + r_ * D + k]
+        acc += bpin[i] * (Y[bx + r_ * D + k] - G[ci, r_, k])
+        nxt = Y[bx + (r_ + 1) * D + k] if r_ < 2 else 0.0
+        DY[bx + r_ * D + k] = obs_law(PO, r_, nxt, acc)
+for k in range(D):
+    xh[k] = Y[bx + k]
+    vh[k] = Y[bx + D + k]
+    ah[k] = Y[bx + 2 * D + k]
+    e[k] = q[k] - off[i, k] - xh[k]
+    ed[k] = qd[k] - vh[k]
+nom_mass(PN, i, q, M0)
+nom_coriolis(PN, i, q, qd, C0)
+nom_gravity(PN, i, q, hn)
+true_mass(PT, i, q, M)
+true_coriolis(PT, i, q, qd, C)
+true_gravity(PT, i, q, ht)
+for k in range(D):
+    u0 = hn[k]
+    u1 = ht[k]
+    for j in range(D):
+        u0 += C0[k, j] * qd[j]
+        u1 += C[k, j] * qd[j]
+    hn[k] = u0
+    ht[k] = u1
+for j in range(NC):
+    cst[j] = Y[oc + i * NC + j]
+ctrl_law(PC, i, q, qd, e, ed, ah, M0, hn, cst, dcs, tau1, tau2, s, nn, work)
+for j in range(NC):
+    DY[oc + i * NC + j] = dcs[j]
+for k in range(D):
+    psi[k] = act_law(PA, tau1[k] + tau2[k])
+    rh[k] = psi[k] - ht[k] - dist[k]
+true_solve(PT, i, M, rh, qdd)
+for k in range(D):
+    DY[oq + i * D + k] = qd[k]
+    DY[oqd + i * D + k] = qdd[k]
+if wsig:
+    for k in range(D):
+        tau = tau1[k] + tau2[k]
+        F = hn[k] - tau
+        for j in range(D):
+            F += M0[k, j] * qdd[j]
+        SG[i, 0, k] = s[k]
+        SG[i, 1, k] = e[k]
+        SG[i, 2, k] = ed[k]
+        SG[i, 3, k] = tau
+        SG[i, 4, k] = tau1[k]
+        SG[i, 5, k] = tau2[k]
+        SG[i, 6, k] = psi[k]
+        SG[i, 7, k] = F
+        SG[i, 8, k] = F - nn[k]
+        SG[i, 9, k] = q[k] - off[i, k] - G[ci, 0, k]
+        SG[i, 10, k] = qd[k] - G[ci, 1, k]
+        SG[i, 11, k] = xh[k] - G[ci, 0, k]
+        SG[i, 12, k] = vh[k] - G[ci, 1, k]
+        SG[i, 13, k] = ah[k] - G[ci, 2, k]
+"""
+
+_STEPS = """\
+r0 = (k0 + stride - 1) // stride
+FAIL[b] = -1
+for kk in range(k0, k1):
+    t0 = kk * h
+    for st in range(S):
+        ts = t0 + Cc[st] * h
+        if st > 0:
+            for j in range(n):
+                v = x[j]
+                for p in range(st):
+                    if hA[st, p] != 0.0:
+                        v += hA[st, p] * KS[p, j]
+                Yb[j] = v
+        Y = x if st == 0 else Yb
+        leaders_at(PL, ts, G)
+        dist_law(PD, ts, dist)
+        wsig = st == 0 and (kk % stride) == 0
+        DY = KS[st]
+        for i in range(N):
+            @ROBOT@
+        if wsig:
+            r = kk // stride - r0
+            @RECORD@
+    bad = 0.0
+    for j in range(n):
+        v = x[j]
+        for p in range(S):
+            v += hB[p] * KS[p, j]
+        x[j] = v
+        bad += v * 0.0
+    if bad != 0.0 or not math.isfinite(bad):
+        FAIL[b] = kk + 1
+        break
+if FAIL[b] < 0 and final and k1 % stride == 0:
+    ts = k1 * h
+    leaders_at(PL, ts, G)
+    dist_law(PD, ts, dist)
+    Y = x
+    DY = KS[0]
+    wsig = True
+    for i in range(N):
+        @ROBOT@
+    r = k1 // stride - r0
+    @RECORD@
+"""
+
+_RECORD = """\
+for i in range(N):
+    for k in range(D):
+        REC[r, b, i, k] = Y[oq + i * D + k]
+        REC[r, b, i, D + k] = Y[oqd + i * D + k]
+    for k in range(3 * D):
+        REC[r, b, i, 2 * D + k] = Y[oxi + i * 3 * D + k]
+    @REC_CTRL@
+    for g in range(NSIG):
+        for k in range(D):
+            RSIG[r, b, i, g, k] = SG[i, g, k]
+if b == 0:
+    for kq in range(K):
+        for rr in range(3):
+            for k in range(D):
+                RLEAD[r, kq, rr, k] = G[kq, rr, k]
+"""
+
+_SCRATCH = ("q = np.empty(D); qd = np.empty(D); xh = np.empty(D); vh = np.empty(D); ah = np.empty(D); "
+            "e = np.empty(D); ed = np.empty(D); M0 = np.empty((D, D)); C0 = np.empty((D, D)); "
+            "M = np.empty((D, D)); C = np.empty((D, D)); hn = np.empty(D); ht = np.empty(D); tau1 = np.empty(D); "
+            "tau2 = np.empty(D); s = np.empty(D); nn = np.empty(D); psi = np.empty(D); rh = np.empty(D); "
+            "qdd = np.empty(D); cst = np.empty(@NC1@); dcs = np.empty(@NC1@); work = np.empty(@NW1@)")
+
+
+def _expand(text: str, name: str, body: str) -> str:
+    """Replace every line ``<indent>@name@`` by ``body`` indented to the same column."""
+    def sub(m: re.Match[str]) -> str:
+        ind = m.group(1)
+        return "\n".join(ind + line if line else line for line in body.splitlines())
+    return re.sub(rf"^([ \t]*)@{name}@[ \t]*$", sub, text, flags=re.M)
+
+
+@dataclass(frozen=True)
+class Block:
+    """A named per-robot state block of the controller, its offset in the robot's controller state and
+    how it is recorded (``"full"`` or ``"norm"``: the Frobenius norm only)."""
+
+    name: str
+    shape: tuple[int, ...]
+    offset: int
+    record: str
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.shape, dtype=int))
+
+
+class StateLayout:
+    """Named slices of the flat state vector of N robots with d joints and n_c controller states each."""
+
+    def __init__(self, n_robots: int, dof: int, ctrl_blocks: tuple[tuple[str, tuple[int, ...]], ...],
+                 record: dict[str, str] | None = None) -> None:
+        self.n_robots, self.dof = n_robots, dof
+        rec = record or {}
+        o = 0
+        blocks = []
+        for name, shape in ctrl_blocks:
+            b = Block(name, tuple(shape), o, rec.get(name, "full"))
+            blocks.append(b)
+            o += b.size
+        self.ctrl_blocks = tuple(blocks)
+        self.nc = o
+        N, d = n_robots, dof
+        self.oq, self.oqd, self.oxi, self.oc = 0, N * d, 2 * N * d, 5 * N * d
+        self.size = 5 * N * d + N * self.nc
+        # recorded numbers per robot: q, qd, xi, then each controller block (full or its norm)
+        self.rec_fields: list[tuple[str, int, tuple[int, ...]]] = [("q", 0, (d,)), ("qd", d, (d,)),
+                                                                   ("xi", 2 * d, (3, d))]
+        p = 5 * d
+        for b in self.ctrl_blocks:
+            shp = b.shape if b.record == "full" else ()
+            name = b.name if b.record == "full" else f"{b.name}_norm"
+            self.rec_fields.append((name, p, shp))
+            p += int(np.prod(shp, dtype=int))
+        self.n_rec = p
+
+    @property
+    def n_neurons(self) -> int:
+        for b in self.ctrl_blocks:
+            if b.name == "Khat":
+                return b.shape[0]
+        return 0
+
+    def unpack(self, x: Arr) -> dict[str, Arr]:
+        """Views of every block, shape ``(..., N, *block_shape)``; ``xhat``, ``vhat``, ``ahat`` too."""
+        lead = x.shape[:-1]
+        N, d = self.n_robots, self.dof
+        out = {"q": x[..., self.oq:self.oqd].reshape(*lead, N, d),
+               "qd": x[..., self.oqd:self.oxi].reshape(*lead, N, d),
+               "xi": x[..., self.oxi:self.oc].reshape(*lead, N, 3, d)}
+        ctrl = x[..., self.oc:].reshape(*lead, N, self.nc)
+        for b in self.ctrl_blocks:
+            out[b.name] = ctrl[..., b.offset:b.offset + b.size].reshape(*lead, N, *b.shape)
+        out["xhat"], out["vhat"], out["ahat"] = out["xi"][..., 0, :], out["xi"][..., 1, :], out["xi"][..., 2, :]
+        return out
+
+    def pack(self, parts: dict[str, Arr], lead: tuple[int, ...] = ()) -> Arr:
+        """Flat state from blocks (missing controller blocks are zero)."""
+        x = np.zeros((*lead, self.size))
+        v = self.unpack(x)
+        for k in ("q", "qd", "xi", *(b.name for b in self.ctrl_blocks)):
+            if k in parts:
+                v[k][...] = parts[k]
+        return x
+
+    def locate(self, flat_index: int) -> tuple[str, int, str]:
+        """``(quantity, robot, component)`` of an index into the flat state (0-based robot)."""
+        d = self.dof
+        j = int(flat_index)
+        if j < self.oqd:
+            return "q", j // d, str(j % d)
+        if j < self.oxi:
+            j -= self.oqd
+            return "qd", j // d, str(j % d)
+        if j < self.oc:
+            j -= self.oxi
+            i, rem = divmod(j, 3 * d)
+            return ("xhat", "vhat", "ahat")[rem // d], i, str(rem % d)
+        j -= self.oc
+        i, rem = divmod(j, self.nc)
+        for b in self.ctrl_blocks:
+            if b.offset <= rem < b.offset + b.size:
+                idx = np.unravel_index(rem - b.offset, b.shape) if b.shape else ()
+                return b.name, i, ",".join(str(int(u)) for u in idx)
+        raise IndexError(flat_index)
+
+
+class System:
+    """The assembled closed loop of one configuration (true plant, nominal model, parts, graph).
+
+    Parameters
+    ----------
+    topology : cftlab.graph.Topology
+    leaders : cftlab.model.leaders.LeaderSet
+        One leader per cluster (leader k drives cluster k).
+    plant, nominal : cftlab.model.robots.Robot
+        True and nominal robot models (the controller sees only the nominal one).
+    offsets : ndarray, shape (N, d)
+        Formation offsets ``r_i``.
+    observer, controller, actuator, disturbance : parts
+    integrator : str
+        A key of :data:`cftlab.engine.tableau.TABLEAUX`.
+    record : dict, optional
+        ``{block: "full" | "norm"}`` for the controller blocks (default: ``Khat`` as its Frobenius norm).
+    """
+
+    def __init__(self, topology: Any, leaders: Any, plant: Any, nominal: Any, offsets: Arr, observer: Any,
+                 controller: Any, actuator: Any, disturbance: Any, integrator: str = "rk4",
+                 record: dict[str, str] | None = None) -> None:
+        N = topology.n
+        d = plant.dof
+        if plant.n_robots != N or nominal.n_robots != N:
+            raise ConfigError(f"robots: {plant.n_robots} true and {nominal.n_robots} nominal robots for a graph of {N}")
+        if nominal.dof != d:
+            raise ConfigError(f"robots: the nominal model has {nominal.dof} joints, the true one {d}")
+        if len(leaders) != topology.n_clusters:
+            raise ConfigError(f"leaders: {len(leaders)} leaders for {topology.n_clusters} clusters")
+        offsets = np.ascontiguousarray(offsets, dtype=float)
+        if offsets.shape != (N, d):
+            raise ConfigError(f"formation.offsets: expected shape ({N}, {d}), got {offsets.shape}")
+        if integrator not in TABLEAUX:
+            raise ConfigError(f"simulation.integrator = {integrator!r}: expected one of {', '.join(TABLEAUX)}")
+        self.topology, self.leaders = topology, leaders
+        self.plant, self.nominal = plant, nominal
+        self.offsets = offsets
+        self.observer, self.controller = observer, controller
+        self.actuator, self.disturbance = actuator, disturbance
+        self.tableau: Tableau = TABLEAUX[integrator]
+        rec = {"Khat": "norm"} if record is None else record
+        self.layout = StateLayout(N, d, tuple(getattr(controller, "blocks", ())), rec)
+        L = topology.laplacian_sparse().tocsr()
+        L.sort_indices()
+        self.indptr = L.indptr.astype(np.int64)
+        self.indices = L.indices.astype(np.int64)
+        self.ldata = L.data.astype(float)
+        self.bpin = np.ascontiguousarray(topology.pinning, dtype=float)
+        self.cluster_of = np.ascontiguousarray(topology.cluster_of, dtype=np.int64)
+
+    @property
+    def n_robots(self) -> int:
+        return self.layout.n_robots
+
+    @property
+    def dof(self) -> int:
+        return self.layout.dof
+
+    # ------------------------------------------------------------------ kernel
+    def _laws(self) -> dict[str, Any]:
+        pl, nl = type(self.plant).laws, type(self.nominal).laws
+        ns = {
+            "obs_law": type(self.observer).laws["observer"],
+            "ctrl_law": type(self.controller).laws["control"],
+            "act_law": type(self.actuator).laws["actuate"],
+            "dist_law": type(self.disturbance).laws["disturb"],
+            "true_mass": pl["mass"], "true_coriolis": pl["coriolis"], "true_gravity": pl["gravity"],
+            "true_solve": pl.get("solve", solve_default),
+            "nom_mass": nl["mass"], "nom_coriolis": nl["coriolis"], "nom_gravity": nl["gravity"],
+        }
+        for j, f in enumerate(self.leaders.laws()):
+            ns[f"leader_{j}"] = f
+        return ns
+
+    def kernel_source(self) -> str:
+        """The generated kernel module (Python source) of this configuration."""
+        lay = self.layout
+        d = lay.dof
+        tmpl = (resources.files("cftlab.engine") / "kernel.tmpl").read_text()
+        ns = self._laws()
+        parts = ", ".join(f"{k} = {getattr(v, 'py_func', v).__module__}.{getattr(v, 'py_func', v).__name__}"
+                          for k, v in ns.items())
+        rec_ctrl = []
+        for b, (_, pos, _) in zip(lay.ctrl_blocks, lay.rec_fields[3:], strict=True):
+            base = f"oc + i * NC + {b.offset}"
+            if b.record == "full":
+                rec_ctrl.append(f"for j in range({b.size}):\n    REC[r, b, i, {pos} + j] = Y[{base} + j]")
+            else:
+                rec_ctrl.append(f"acc = 0.0\nfor j in range({b.size}):\n    v = Y[{base} + j]\n    acc += v * v\n"
+                                f"REC[r, b, i, {pos}] = math.sqrt(acc)")
+        record = _expand(_RECORD, "REC_CTRL", "\n".join(rec_ctrl) or "pass")
+        steps = _expand(_expand(_STEPS, "ROBOT", _ROBOT), "RECORD", record)
+        calls = "\n".join(f"    leader_{j}(PL[{j}], t, G)" for j in range(len(self.leaders.laws())))
+        work = int(getattr(self.controller, "work_size", d))
+        src = tmpl.replace("@PARTS@", parts).replace("@D@", str(d)).replace("@NC@", str(lay.nc))
+        src = src.replace("@NW@", str(work)).replace("@NRS@", str(lay.n_rec))
+        src = _expand(src, "LEADER_CALLS", calls)
+        src = _expand(src, "STEPS", steps)
+        src = _expand(src, "ROBOT", _ROBOT)
+        src = _expand(src, "RECORD", record)
+        src = _expand(src, "SCRATCH", _SCRATCH.replace("; ", "\n"))
+        src = src.replace("@NC1@", str(max(lay.nc, 1))).replace("@NW1@", str(max(work, 1)))
+        return src
+
+    @cached_property
+    def kernel(self) -> Any:
+        """The compiled kernel module (generated and disk-cached on first use)."""
+        from .codegen import load_module
+
+        return load_module(f"loop_d{self.dof}", self.kernel_source(), self._laws())
+
+    def _consts(self) -> tuple[Any, ...]:
+        lay = self.layout
+        return (lay.n_robots, lay.oq, lay.oqd, lay.oxi, lay.oc, self.indptr, self.indices, self.ldata, self.bpin,
+                self.cluster_of, self.offsets, len(self.leaders), self.leaders.params(), self.disturbance.params(),
+                self.observer.params(), self.controller.params(), self.actuator.params(), self.plant.params(),
+                self.nominal.params())
+
+    # ------------------------------------------------------------------ evaluation
+    def _eval(self, t: float, x: Arr, want: bool) -> tuple[Arr, Arr]:
+        X = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=float)))
+        if self.leaders.has_table:
+            self.leaders.tabulate(max(float(t), 1e-3), 1e-3)
+        DX = np.empty_like(X)
+        SIG = np.zeros((X.shape[0], self.n_robots, len(SIGNALS), self.dof))
+        self.kernel.rhs_eval(float(t), X, DX, SIG, want, *self._consts())
+        return DX, SIG
+
+    def rhs(self, t: float, x: Arr) -> Arr:
+        """``dx/dt`` of the whole closed loop; ``x`` has shape ``(n,)`` or ``(B, n)``."""
+        return self._eval(t, x, False)[0].reshape(np.shape(x))
+
+    def signals(self, t: float, x: Arr) -> dict[str, Arr]:
+        """Internal signals at ``(t, x)``: every name of :data:`SIGNALS` with shape ``(B, N, d)``, plus ``qdd``
+        and the leader states ``x0, v0, a0`` of shape ``(K, d)``."""
+        DX, SIG = self._eval(t, x, True)
+        out = {k: SIG[:, :, j] for j, k in enumerate(SIGNALS)}
+        out["qdd"] = self.layout.unpack(DX)["qd"]
+        g = self.leaders.gamma(t)
+        out.update(x0=g[:, 0], v0=g[:, 1], a0=g[:, 2])
+        return out
+
+    def n_records(self, k0: int, k1: int, stride: int, final: bool) -> int:
+        """Recorded points of a chunk: steps k in [k0, k1) with k % stride == 0, plus k1 when final."""
+        first = -(-k0 // stride)
+        n = max(0, (k1 - 1) // stride - first + 1) if k1 > k0 else 0
+        return n + (1 if final and k1 % stride == 0 else 0)
+
+    @staticmethod
+    def threads() -> int:
+        """Worker threads for batches: ``CFTLAB_THREADS`` or the usable cores."""
+        import os
+
+        env = os.environ.get("CFTLAB_THREADS")
+        if env:
+            return max(1, int(env))
+        try:
+            return max(1, len(os.sched_getaffinity(0)))
+        except AttributeError:  # pragma: no cover - not Linux
+            return max(1, os.cpu_count() or 1)
+
+    def choose_mode(self, batch: int) -> str:
+        """``serial`` or ``samples`` (threads own whole samples: the kernel releases the GIL, and idle threads
+        wait passively, so a loaded machine degrades to one core instead of spinning)."""
+        return "samples" if batch >= 2 and self.threads() >= 2 else "serial"
+
+    def run(self, X: Arr, k0: int, k1: int, h: float, stride: int, final: bool, mode: str | None = None
+            ) -> tuple[NDArray[np.float32], NDArray[np.float32], Arr, NDArray[np.int64]]:
+        """Advance ``X`` (B, n) in place from step ``k0`` to ``k1`` of size ``h``.
+
+        Returns ``(REC, RSIG, RLEAD, FAIL)``: recorded states (n_rec, B, N, n_rec_state) and signals
+        (n_rec, B, N, n_signals, d) in float32, leader states (n_rec, K, 3, d), and per sample the step at which
+        the state stopped being finite (-1: never).
+        """
+        B = X.shape[0]
+        mode = mode or self.choose_mode(B)
+        if mode not in ("serial", "samples"):
+            raise ValueError(f"mode = {mode!r}: expected 'serial' or 'samples'")
+        nr = self.n_records(k0, k1, stride, final)
+        lay = self.layout
+        REC = np.zeros((nr, B, lay.n_robots, lay.n_rec), dtype=np.float32)
+        RSIG = np.zeros((nr, B, lay.n_robots, len(SIGNALS), lay.dof), dtype=np.float32)
+        RLEAD = np.zeros((nr, len(self.leaders), 3, lay.dof))
+        FAIL = np.full(B, -1, dtype=np.int64)
+        tab = self.tableau
+        hA = np.ascontiguousarray(h * tab.A)
+        hB = np.ascontiguousarray(h * tab.b)
+        fn = self.kernel.run_serial
+        consts = self._consts()
+        cc = np.ascontiguousarray(tab.c)
+        T = min(self.threads(), B) if mode == "samples" else 1
+        if T <= 1:
+            fn(X, int(k0), int(k1), float(h), int(stride), bool(final), hA, hB, cc, REC, RSIG, RLEAD, FAIL, *consts)
+            return REC, RSIG, RLEAD, FAIL
+        from concurrent.futures import ThreadPoolExecutor
+
+        bounds = [(B * j) // T for j in range(T + 1)]
+
+        def work(j: int) -> None:
+            lo, hi = bounds[j], bounds[j + 1]
+            Xj = np.ascontiguousarray(X[lo:hi])
+            Rj = np.zeros((nr, hi - lo, lay.n_robots, lay.n_rec), dtype=np.float32)
+            Sj = np.zeros((nr, hi - lo, lay.n_robots, len(SIGNALS), lay.dof), dtype=np.float32)
+            Lj = np.zeros_like(RLEAD)
+            Fj = np.full(hi - lo, -1, dtype=np.int64)
+            fn(Xj, int(k0), int(k1), float(h), int(stride), bool(final), hA, hB, cc, Rj, Sj, Lj, Fj, *consts)
+            X[lo:hi], REC[:, lo:hi], RSIG[:, lo:hi], FAIL[lo:hi] = Xj, Rj, Sj, Fj
+            if lo == 0:
+                RLEAD[...] = Lj
+
+        with ThreadPoolExecutor(T) as pool:
+            list(pool.map(work, range(T)))
+        return REC, RSIG, RLEAD, FAIL
+
+    # ------------------------------------------------------------------ initial state and errors
+    def initial_state(self, q0: Arr, qd0: Arr, xi0: Arr | None = None) -> Arr:
+        """Flat state with the given joint state; observers (unless ``xi0`` is given) and the controller
+        state start at 0 (docs/model.md §9)."""
+        q0 = np.asarray(q0, dtype=float)
+        parts = {"q": q0, "qd": np.asarray(qd0, dtype=float)}
+        if xi0 is not None:
+            parts["xi"] = np.asarray(xi0, dtype=float)
+        return self.layout.pack(parts, q0.shape[:-2])
+
+    def diverged(self, t: float, x: Arr, sample_ids: list[int] | None = None) -> SimulationDiverged:
+        """The error naming the time, robot and quantity of the first non-finite entry of ``x``."""
+        x = np.atleast_2d(x)
+        bad = np.argwhere(~np.isfinite(x))
+        if not len(bad):
+            return SimulationDiverged(t, self.topology.index_base, "state", None)
+        b, flat = int(bad[0][0]), int(bad[0][1])
+        sample = sample_ids[b] if sample_ids is not None else (b if x.shape[0] > 1 else None)
+        block, robot, comp = self.layout.locate(flat)
+        return SimulationDiverged(t, robot + self.topology.index_base, block, sample,
+                                  detail=f"component {comp}" if comp else "")

@@ -1,0 +1,1 @@
+"""Model parts, by layer: leaders -> observer -> local control -> actuator -> robots (plant)."""

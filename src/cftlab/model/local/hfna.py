@@ -1,0 +1,190 @@
+r"""HFNA local control layer, paper eq. (6) (docs/model.md §6.2-6.4).
+
+With :math:`a=m_3/n_3-m_4/n_4` and every power taken with the parity rule (docs/model.md §1):
+
+.. math::
+    D_i&=\eta_0+\sigma_0|\hat e_i|^{a},\quad w_i=D_i^{-1}\circ\dot{\hat e}_i,\quad
+    \hat s_i=\hat e_i+\mathrm{sig}(w_i)^{n_4/m_4},\quad \Gamma_i=-\sigma_0 a\,\mathrm{sig}(\hat e_i)^{a-1}\\
+    \delta_i&=\sigma_4\mathrm{sig}(\hat s_i)^{m_3/n_3}+\eta_4\mathrm{sig}(\hat s_i)^{m_4/n_4}\\
+    \tau_{i,2}&=C_{i0}\dot q_i+g_{i0}+M_{i0}\big[\hat a_i-D_i^{-1}\circ\Gamma_i\circ\dot{\hat e}_i^{\circ2}
+        -\tfrac{m_4}{n_4}D_i^{\circ2}\circ\mathrm{sig}(w_i)^{(2m_4-n_4)/m_4}-\delta_i\big]\\
+    \tau_{i,1}&=-\hat K_i^{\mathsf T}\varphi_i(z_i)-(\beta_i+\hat\varpi_i)\,\mathrm{sgn}(\hat s_i),\qquad
+    \tau_i=\tau_{i,1}+\tau_{i,2}\\
+    \dot{\hat K}_i&=\alpha_1\varphi_i\hat s_i^{\mathsf T}-\lambda\hat K_i,\qquad
+    \dot{\hat\varpi}_i=\alpha_2\|\hat s_i\|_1-\lambda\hat\varpi_i
+
+(:math:`\lambda` = ``leakage``, 0 in the paper). For positive odd integers the parities are fixed:
+:math:`a` has an even reduced numerator (:math:`|\hat e|^a`, so :math:`D_i>0`), :math:`a-1`, :math:`n_4/m_4`,
+:math:`(2m_4-n_4)/m_4`, :math:`m_3/n_3`, :math:`m_4/n_4` odd ones (``sig``), and :math:`(n_4-m_4)/m_4` an even
+one; the law uses :math:`\mathrm{sig}(w)^{n_4/m_4}=w|w|^{(n_4-m_4)/m_4}` and
+:math:`\mathrm{sig}(w)^{(2m_4-n_4)/m_4}=w/|w|^{(n_4-m_4)/m_4}` (one ``pow`` for both).
+
+The kinds ``ft-no-compensation`` (Fig. 11a: no neural/adaptive part, :math:`\hat K\equiv0`,
+:math:`\hat\varpi\equiv0`) and ``smc-sign`` (the exact sign in :math:`\tau_{i,1}`) are this controller with
+``compensation = false`` and ``sign = "sign"``.
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+from typing import Annotated, Any, ClassVar, Literal, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import Field, field_validator, model_validator
+
+from ...engine.part import Config, Part, law
+from ...errors import RuleError
+from ..powers import MODES, sigp, smooth
+from .rbf import RBFConfig, RBFNetwork, RBFParams, features
+
+__all__ = ["HFNAConfig", "HFNAController"]
+
+PosFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+PosInt = Annotated[int, Field(gt=0)]
+
+
+class HFNAConfig(Config):
+    """Gains of eq. (6) and the rules they obey (checked here only)."""
+
+    sigma0: PosFloat = 1.0
+    eta0: PosFloat = 1.0
+    sigma4: PosFloat = 1.0
+    eta4: PosFloat = 1.0
+    m3: PosInt = 9
+    n3: PosInt = 5
+    m4: PosInt = 7
+    n4: PosInt = 9
+    beta: NonNeg | list[NonNeg] = 50.0
+    alpha1: NonNeg = 0.1
+    alpha2: NonNeg = 1.01
+    sign: Literal["tanh", "sat", "sign"] = "tanh"
+    boundary_layer: PosFloat = 0.05
+    leakage: NonNeg = 0.0
+    rbf: RBFConfig = Field(default_factory=RBFConfig)
+
+    @field_validator("m3", "n3", "m4", "n4")
+    @classmethod
+    def _odd(cls, v: int) -> int:
+        if v % 2 == 0:
+            raise ValueError(f"= {v}: expected a positive odd integer (paper, Lemma 1)")
+        return v
+
+    @model_validator(mode="after")
+    def _exponents(self) -> HFNAConfig:
+        m3, n3, m4, n4 = self.m3, self.n3, self.m4, self.n4
+        if not m4 < n4:
+            raise RuleError("m4", f"= {m4}: expected m4 < n4 = {n4} (non-singular TSM)")
+        if not n4 < 2 * m4:
+            raise RuleError("n4", f"= {n4}: expected n4 < 2*m4 = {2 * m4} (non-singular TSM)")
+        if Fraction(m3, n3) < 1 + Fraction(m4, n4):
+            raise RuleError("m3", f"m3/n3 = {m3}/{n3}: expected m3/n3 >= 1 + m4/n4 = {1 + m4 / n4:.6g} "
+                            "(Gamma_i singular at e_hat = 0 otherwise, docs/model.md §6.4)")
+        return self
+
+
+class HFNAParams(NamedTuple):
+    sigma0: float
+    eta0: float
+    sigma4: float
+    eta4: float
+    a: float              # m3/n3 - m4/n4
+    p_n: float            # (n4 - m4)/m4
+    p_hi: float           # m3/n3
+    p_lo: float           # m4/n4
+    alpha1: float
+    alpha2: float
+    leakage: float
+    mode: int             # sgn implementation: 0 tanh, 1 sat, 2 sign
+    width: float          # boundary layer
+    compensation: bool    # neural + adaptive part on
+    beta: NDArray[np.float64]   # (N,)
+    m: int                # neurons
+    rbf: RBFParams
+
+
+@law
+def control(P, i, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
+    """Eq. (6) for robot i. State ``c`` = (K_hat row-major (m, d), varpi_hat); ``work`` holds d + m scratch."""
+    d = q.shape[0]
+    m = P.m
+    for k in range(d):
+        ek = e[k]
+        edk = ed[k]
+        ea = abs(ek) ** P.a
+        D = P.eta0 + P.sigma0 * ea
+        w = edk / D
+        tw = abs(w) ** P.p_n
+        sk = ek + w * tw
+        s[k] = sk
+        gam = -P.sigma0 * P.a * (ea / ek if ek != 0.0 else 0.0)
+        delta = P.sigma4 * sigp(sk, P.p_hi) + P.eta4 * sigp(sk, P.p_lo)
+        work[k] = ah[k] - gam * edk * edk / D - P.p_lo * D * D * (w / tw if w != 0.0 else 0.0) - delta
+    for k in range(d):
+        t = h0[k]
+        for j in range(d):
+            t += M0[k, j] * work[j]
+        tau2[k] = t
+    if P.compensation:
+        features(P.rbf, q, qd, work, d)
+        vp = c[m * d]
+        gain = P.beta[i] + vp
+        acc = 0.0
+        for k in range(d):
+            t = 0.0
+            for j in range(m):
+                t += c[j * d + k] * work[d + j]
+            nn[k] = t
+            tau1[k] = -t - gain * smooth(s[k], P.mode, P.width)
+            acc += abs(s[k])
+        for j in range(m):
+            a1p = P.alpha1 * work[d + j]
+            for k in range(d):
+                dc[j * d + k] = a1p * s[k] - P.leakage * c[j * d + k]
+        dc[m * d] = P.alpha2 * acc - P.leakage * vp
+    else:
+        for k in range(d):
+            nn[k] = 0.0
+            tau1[k] = -P.beta[i] * smooth(s[k], P.mode, P.width)
+        for j in range(m * d + 1):
+            dc[j] = 0.0
+
+
+class HFNAController(Part):
+    """The paper's local layer; state blocks ``Khat`` (m, d) and ``varpi`` () per robot."""
+
+    Config = HFNAConfig
+    laws: ClassVar[dict[str, Any]] = {"control": control}
+    has_network = True
+
+    def __init__(self, cfg: HFNAConfig | None = None, *, n_robots: int, dof: int, compensation: bool = True,
+                 sign: str | None = None, rbf_scale: NDArray[np.float64] | None = None, **kw: Any) -> None:
+        self.cfg = cfg if cfg is not None else HFNAConfig(**kw)
+        c = self.cfg
+        self.n_robots, self.dof = n_robots, dof
+        self.compensation = bool(compensation)
+        self.sign = sign or c.sign
+        b = np.asarray(c.beta, dtype=float)
+        if b.ndim and b.shape != (n_robots,):
+            raise RuleError("beta", f"{b.size} values given; expected a number or {n_robots} values")
+        self.beta = np.ascontiguousarray(np.broadcast_to(b, (n_robots,)), dtype=float)
+        self.rbf = RBFNetwork.from_config(c.rbf, dof, rbf_scale)
+        m = self.rbf.n_neurons
+        self.blocks = (("Khat", (m, dof)), ("varpi", ()))
+        self.a = float(Fraction(c.m3, c.n3) - Fraction(c.m4, c.n4))
+
+    @property
+    def n_neurons(self) -> int:
+        return self.rbf.n_neurons
+
+    @property
+    def work_size(self) -> int:
+        return self.dof + self.rbf.n_neurons
+
+    def params(self) -> HFNAParams:
+        c = self.cfg
+        return HFNAParams(float(c.sigma0), float(c.eta0), float(c.sigma4), float(c.eta4), self.a,
+                          (c.n4 - c.m4) / c.m4, c.m3 / c.n3, c.m4 / c.n4, float(c.alpha1), float(c.alpha2),
+                          float(c.leakage), MODES[self.sign], float(c.boundary_layer), self.compensation,
+                          self.beta, self.rbf.n_neurons, self.rbf.params())

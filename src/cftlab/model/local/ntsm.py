@@ -1,0 +1,91 @@
+r"""``ntsm``: non-singular terminal sliding mode on the observer errors (docs/model.md §6.6).
+
+Feng, Yu & Man, "Non-singular terminal sliding mode control of rigid manipulators", *Automatica* 38 (2002)
+2159-2167: :math:`s=\hat e+\gamma^{-1}\mathrm{sig}(\dot{\hat e})^{p/q}` (``1 < p/q < 2``, finite time, no
+fixed-time bound) and
+:math:`\tau=C_0\dot q+g_0+M_0(\hat a-\gamma\tfrac{q}{p}\mathrm{sig}(\dot{\hat e})^{2-p/q})-(k+\beta)\,\mathrm{sgn}(s)`.
+For odd p, q both powers are sign-preserving. ``beta``, ``sign`` and ``boundary_layer`` are the controller
+table's (shared with HFNA); ``gamma``, ``p``, ``q``, ``k`` sit in ``controller.ntsm``.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, ClassVar, NamedTuple
+
+from pydantic import Field, field_validator, model_validator
+
+from ...engine.part import Config, Part, law
+from ...errors import RuleError
+from ..powers import MODES, sigp, smooth
+
+__all__ = ["NTSMConfig", "NTSMController"]
+
+
+class NTSMConfig(Config):
+    """Surface and reaching gains (table ``controller.ntsm``)."""
+
+    gamma: Annotated[float, Field(gt=0, allow_inf_nan=False)] = 1.0
+    p: Annotated[int, Field(gt=0)] = 9
+    q: Annotated[int, Field(gt=0)] = 7
+    k: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 5.0
+
+    @field_validator("p", "q")
+    @classmethod
+    def _odd(cls, v: int) -> int:
+        if v % 2 == 0:
+            raise ValueError(f"= {v}: expected a positive odd integer")
+        return v
+
+    @model_validator(mode="after")
+    def _ratio(self) -> NTSMConfig:
+        if not 1 < self.p / self.q < 2:
+            raise RuleError("p", f"= {self.p}: expected 1 < p/q < 2 (q = {self.q}, non-singular TSM)")
+        return self
+
+
+class NTSMParams(NamedTuple):
+    gamma: float
+    p_s: float        # p/q
+    p_eq: float       # 2 - p/q
+    q_over_p: float
+    gain: float       # k + beta
+    mode: int
+    width: float
+
+
+@law
+def control(P, i, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
+    """NTSM law for robot i (no controller state); ``work`` holds d scratch."""
+    d = q.shape[0]
+    for k in range(d):
+        s[k] = e[k] + sigp(ed[k], P.p_s) / P.gamma
+        work[k] = ah[k] - P.gamma * P.q_over_p * sigp(ed[k], P.p_eq)
+        nn[k] = 0.0
+    for k in range(d):
+        t = h0[k]
+        for j in range(d):
+            t += M0[k, j] * work[j]
+        tau2[k] = t
+        tau1[k] = -P.gain * smooth(s[k], P.mode, P.width)
+
+
+class NTSMController(Part):
+    """Feng-Yu-Man NTSM; no state, no network."""
+
+    Config = NTSMConfig
+    laws: ClassVar[dict[str, Any]] = {"control": control}
+    has_network = False
+
+    def __init__(self, cfg: NTSMConfig | None = None, *, n_robots: int, dof: int, beta: float = 50.0,
+                 sign: str = "tanh", boundary_layer: float = 0.05, **kw: Any) -> None:
+        self.cfg = cfg if cfg is not None else NTSMConfig(**kw)
+        self.n_robots, self.dof = n_robots, dof
+        if isinstance(beta, list):
+            raise RuleError("beta", "the ntsm baseline takes one beta for all robots")
+        self.beta, self.sign, self.boundary_layer = float(beta), sign, float(boundary_layer)
+        self.work_size = dof
+
+    def params(self) -> NTSMParams:
+        c = self.cfg
+        return NTSMParams(float(c.gamma), c.p / c.q, 2.0 - c.p / c.q, c.q / c.p, c.k + self.beta, MODES[self.sign],
+                          self.boundary_layer)

@@ -1,0 +1,60 @@
+r"""``pd-consensus``: linear distributed PD formation tracking on the observer estimates (docs/model.md §6.6).
+
+:math:`\tau_i=C_{i0}\dot q_i+g_{i0}+M_{i0}\hat a_i-k_p\hat e_i-k_d\dot{\hat e}_i` (e.g. Ren & Cao, *Distributed
+Coordination of Multi-agent Networks*, Springer 2011, ch. 5, with the leader-state estimator replaced by the
+paper's observer); its reported "sliding variable" is :math:`\dot{\hat e}_i+(k_p/k_d)\hat e_i`.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, ClassVar, NamedTuple
+
+from pydantic import Field
+
+from ...engine.part import Config, Part, law
+
+__all__ = ["PDConfig", "PDController"]
+
+PosFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+
+
+class PDConfig(Config):
+    """Gains (table ``controller.pd``)."""
+
+    kp: PosFloat = 100.0
+    kd: PosFloat = 20.0
+
+
+class PDParams(NamedTuple):
+    kp: float
+    kd: float
+
+
+@law
+def control(P, i, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
+    """PD law for robot i (no controller state)."""
+    d = q.shape[0]
+    for k in range(d):
+        t = h0[k]
+        for j in range(d):
+            t += M0[k, j] * ah[j]
+        tau2[k] = t
+        tau1[k] = -P.kp * e[k] - P.kd * ed[k]
+        s[k] = ed[k] + (P.kp / P.kd) * e[k]
+        nn[k] = 0.0
+
+
+class PDController(Part):
+    """Linear PD on the observer errors; no state, no network."""
+
+    Config = PDConfig
+    laws: ClassVar[dict[str, Any]] = {"control": control}
+    has_network = False
+    work_size = 1
+
+    def __init__(self, cfg: PDConfig | None = None, *, n_robots: int, dof: int, **kw: Any) -> None:
+        self.cfg = cfg if cfg is not None else PDConfig(**kw)
+        self.n_robots, self.dof = n_robots, dof
+
+    def params(self) -> PDParams:
+        return PDParams(float(self.cfg.kp), float(self.cfg.kd))

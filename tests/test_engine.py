@@ -1,0 +1,209 @@
+"""The compiled engine against the independent plain-numpy reference of the paper's loop (tests/reference).
+
+At random states the right-hand side and every recorded signal agree to 1e-10 relative for all five
+controllers; short trajectories at dt = 1e-4 agree to round-off growth; threading modes and batching do
+not change results; divergence is reported with time, robot and quantity.
+"""
+
+import tomllib
+from importlib import resources
+
+import numpy as np
+import pytest
+
+import cftlab as cft
+from cftlab.errors import ScenarioError, SimulationDiverged
+from cftlab.registry import CONTROLLERS
+from cftlab.scenarios import generate
+
+from .reference.paper_loop import KINDS, ReferenceLoop
+
+PAPER = tomllib.loads((resources.files("cftlab") / "scenarios" / "paper.toml").read_text())
+
+
+def _raw(kind: str, **over: object) -> dict:
+    from cftlab.config import apply_overrides
+
+    return apply_overrides(PAPER, {"controller.kind": kind, **over})
+
+
+def _random_state(rng, ref: ReferenceLoop) -> dict:
+    N, d, m = ref.N, ref.d, ref.m
+    return {"q": rng.uniform(-5, 5, (N, d)), "qd": rng.uniform(-2, 2, (N, d)), "xi": rng.normal(size=(N, 3, d)),
+            "Khat": 0.1 * rng.normal(size=(N, m, d)), "varpi": rng.uniform(0, 2, N)}
+
+
+def _rel(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-300))
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_rhs_and_signals_match_reference(kind):
+    assert set(KINDS) <= set(CONTROLLERS)
+    raw = _raw(kind)
+    ref = ReferenceLoop(raw)
+    model = cft.Scenario.from_dict(raw).build()
+    rng = np.random.default_rng(7)
+    for t in (0.0, 0.37, 4.2):
+        st = _random_state(rng, ref)
+        blocks = {k: v for k, v in st.items() if k in ("q", "qd", "xi")}
+        if any(b.name == "Khat" for b in model.layout.ctrl_blocks):
+            blocks.update(Khat=st["Khat"], varpi=st["varpi"])
+        else:
+            st["Khat"][:] = 0.0
+            st["varpi"][:] = 0.0
+        x = model.layout.pack(blocks)
+        d_eng = model.layout.unpack(model.rhs(t, x))
+        d_ref = ref.rhs(t, st)
+        for k in ("q", "qd", "xi"):
+            assert _rel(d_eng[k], d_ref[k]) < 1e-10, (kind, t, k)
+        if "Khat" in d_eng:
+            assert _rel(d_eng["Khat"], d_ref["Khat"]) < 1e-10 and _rel(d_eng["varpi"], d_ref["varpi"]) < 1e-10
+        s_eng = model.signals(t, x)
+        s_ref = ref.signals(t, st)
+        for k in ("s", "e_hat", "ed_hat", "tau", "tau1", "tau2", "psi", "qdd", "F", "eps"):
+            assert _rel(np.asarray(s_eng[k])[0], s_ref[k]) < 1e-10, (kind, t, k)
+        for k in ("x0", "v0", "a0"):
+            assert _rel(s_eng[k], s_ref[k]) < 1e-12
+
+
+@pytest.mark.parametrize("kind", ["hfna", "ntsm"])
+def test_short_trajectory_matches_reference(kind):
+    """0.05 s at dt = 1e-4 (500 RK4 steps) from the seed-0 draw: engine and reference agree closely."""
+    raw = _raw(kind, **{"simulation.t_end": 0.05, "simulation.dt": 1e-4, "simulation.record_every": 0.05})
+    ref = ReferenceLoop(raw)
+    st0 = ref.initial(0)
+    _, states = ref.integrate(st0, 0.05, 1e-4)
+    res = cft.simulate(cft.Scenario.from_dict(raw), seed=0, progress=False)
+    q_ref = states[-1]["q"]
+    q_eng = res.ds["q"].isel(time=-1).values
+    assert np.abs(q_eng - q_ref).max() < 1e-5  # float32 records (rel. 6e-8 of |q| <= 5)
+    np.testing.assert_array_equal(res.ds["q"].isel(time=0).values, st0["q"].astype(np.float32))
+
+
+def test_modes_and_batching_give_the_same_numbers():
+    sc = cft.load_scenario("paper", ["simulation.t_end=0.2", "simulation.dt=1e-4", "simulation.record_every=0.01"])
+    model = sc.build()
+    X0 = np.stack([model.initial_state(*sc.sample_initial(s)) for s in (0, 1, 2)])
+    out = {}
+    for mode in ("serial", "samples"):
+        X = X0.copy()
+        out[mode] = (model.run(X, 0, 2000, 1e-4, 100, True, mode), X)
+    np.testing.assert_array_equal(out["serial"][1], out["samples"][1])
+    one = cft.simulate(sc, seed=1, progress=False)
+    three = cft.simulate_batch(sc, [0, 1, 2], progress=False)
+    np.testing.assert_array_equal(one.ds["q"].values, three[1].ds["q"].values)
+
+
+def test_chunking_does_not_change_results():
+    sc = cft.load_scenario("paper", ["simulation.t_end=0.3"])
+    a = cft.simulate(sc, seed=3, progress=False, chunk_records=1)
+    b = cft.simulate(sc, seed=3, progress=False, chunk_records=7)
+    for k in ("q", "tau", "Khat_norm", "varpi", "xtilde"):
+        np.testing.assert_array_equal(a.ds[k].values, b.ds[k].values)
+    assert a.ds.sizes["time"] == 31
+
+
+def test_divergence_names_time_robot_quantity():
+    sc = cft.load_scenario("paper", ["initial.qd=[-1e200, 1e200]", "simulation.t_end=0.1"])
+    with pytest.raises(SimulationDiverged, match=r"diverged at t = .* \(seed 0\): \w+ of robot \d+ is not finite"):
+        cft.simulate(sc, seed=0, progress=False)
+
+
+def test_numpy_backend_is_a_clear_error():
+    with pytest.raises(ScenarioError, match=r"^simulation\.backend = 'numpy': the numpy engine was removed"):
+        cft.load_scenario("paper", ["simulation.backend='numpy'"])
+
+
+def test_generated_network_runs():
+    sc = generate(8, 40, seed=1, t_end=0.05)
+    assert sc.graph.n_robots == 320
+    res = cft.simulate(sc, seed=0, progress=False)
+    assert np.isfinite(res.ds["q"].values).all() and res.ds.sizes["robot"] == 320
+
+
+def test_kernel_is_cached_on_disk_and_names_its_laws():
+    model = cft.load_scenario("paper").build()
+    src = model.kernel_source()
+    assert "ctrl_law = cftlab.model.local.hfna.control" in src
+    path = model.kernel.__file__
+    assert path.startswith(str(cft.engine.codegen.cache_dir()))
+    # the same configuration in another process loads, not compiles (numba index next to the file)
+    import subprocess
+    import sys
+    code = ("import time, cftlab as cft; m = cft.load_scenario('paper').build(); t = time.time(); "
+            "m.run(m.initial_state(*cft.load_scenario('paper').sample_initial(0))[None].copy(), 0, 10, 5e-4, 5, "
+            "True, 'serial'); print(time.time() - t)")
+    cft.simulate("paper", seed=0, t_end=0.01, progress=False)  # make sure run_serial is compiled
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert float(out.stdout.strip()) < 5.0, out.stdout  # compiling takes ~15 s; loading well under 5 s
+
+
+def _variant(name: str, d: dict) -> None:
+    """Scenario variants exercising the optional branches of the reference (all with the hfna kind unless set)."""
+    c = d["controller"]
+    if name == "beta-list-sat":
+        c.update(beta=[40.0 + i for i in range(10)], sign="sat")
+    elif name == "saturation-varsigma-leakage":
+        d["actuator"]["saturation"] = 30.0
+        d["observer"]["varsigma"] = 0.5
+        c["leakage"] = 0.2
+    elif name == "no-deadzone-no-disturbance":
+        d["actuator"], d["disturbance"] = {"kind": "none"}, {"kind": "none"}
+    elif name == "rbf-haykin-full":
+        c["rbf"] = {"n_neurons": 7, "width": "haykin", "form": "full", "center_range": [-3.0, 4.0]}
+    elif name == "sinusoid-polynomial-leaders":
+        d["leaders"][0] = {"kind": "sinusoid", "amplitude": [1.0], "omega": [0.5]}
+        d["leaders"][1] = {"kind": "sinusoid", "amplitude": [1.0, 0.5], "omega": [0.5, 0.7], "phase": [0.1, 0.2],
+                           "offset": [0.3, -0.2]}
+        d["leaders"][2] = {"kind": "polynomial", "coefficients": [[0.1, 0.2], [0.3, -0.1], [0.05, 0.02],
+                                                                  [0.01, -0.003]]}
+    elif name == "one-value-robot-tables":
+        for which in ("true", "nominal"):
+            d["robots"][which] = {k: v[:1] for k, v in d["robots"][which].items()}
+        d["robots"]["g"] = 9.81
+    elif name == "defaults-only":
+        for key in ("simulation", "disturbance", "actuator", "observer", "controller", "initial"):
+            d.pop(key)
+    elif name == "other-gains":
+        c.update(m3=11, n3=5, m4=5, n4=7, sigma0=2.0, eta0=0.5, sigma4=1.5, eta4=0.7, alpha1=0.3, alpha2=0.5)
+        d["observer"].update(m1=3, n1=2, m2=2, n2=3, sigma=[5.0, 6.0, 7.0], eta=[4.0, 3.0, 2.0])
+    elif name == "ntsm-gains-sat":
+        c.update(kind="ntsm", sign="sat", beta=20.0, ntsm={"gamma": 2.0, "p": 7, "q": 5, "k": 3.0})
+    elif name == "pd-gains":
+        c.update(kind="pd-consensus", pd={"kp": 50.0, "kd": 7.0})
+    else:
+        raise KeyError(name)
+
+
+VARIANTS = ("beta-list-sat", "saturation-varsigma-leakage", "no-deadzone-no-disturbance", "rbf-haykin-full",
+            "sinusoid-polynomial-leaders", "one-value-robot-tables", "defaults-only", "other-gains",
+            "ntsm-gains-sat", "pd-gains")
+
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_scenario_variants_match_reference(variant):
+    """Optional branches (per-robot beta, sat, saturation, varsigma, leakage, no deadzone, Haykin/full RBF,
+    sinusoid and polynomial leaders, one-value tables, defaults, other exponents and gains) against the oracle."""
+    import copy
+
+    data = copy.deepcopy(PAPER)
+    _variant(variant, data)
+    ref = ReferenceLoop(data)
+    model = cft.Scenario.from_dict(copy.deepcopy(data)).build()
+    rng = np.random.default_rng(2)
+    has_net = any(b.name == "Khat" for b in model.layout.ctrl_blocks)
+    for t in (0.0, 0.73, 4.2):
+        st = _random_state(rng, ref)
+        if not has_net:
+            st["Khat"][:] = 0.0
+            st["varpi"][:] = 0.0
+        x = model.layout.pack(st)
+        d_eng, d_ref = model.layout.unpack(model.rhs(t, x)), ref.rhs(t, st)
+        for k in ref.blocks:
+            if k in d_eng:
+                assert _rel(d_eng[k], d_ref[k]) < 1e-10, (variant, t, k)
+        s_eng, s_ref = model.signals(t, x), ref.signals(t, st)
+        for k in ("s", "e_hat", "ed_hat", "tau", "tau1", "tau2", "psi", "qdd", "F", "eps"):
+            assert _rel(np.asarray(s_eng[k])[0], s_ref[k]) < 1e-10, (variant, t, k)

@@ -1,0 +1,97 @@
+"""The extension contract: a controller written outside the package (here, in this test file), registered,
+runs compiled through ``cft.simulate`` and ``cftlab run`` like the packaged ones.
+
+The controller is a computed-torque PID on the observer errors, with one state block (the integral of
+the error), so the test also exercises user-declared state.
+"""
+
+from typing import Annotated, Any, ClassVar, NamedTuple
+
+import numpy as np
+from pydantic import Field
+from typer.testing import CliRunner
+
+import cftlab as cft
+from cftlab.engine.part import Config, Part
+
+
+class PIDConfig(Config):
+    kp: Annotated[float, Field(gt=0)] = 100.0
+    kd: Annotated[float, Field(gt=0)] = 20.0
+    ki: Annotated[float, Field(ge=0)] = 10.0
+
+
+class PIDParams(NamedTuple):
+    kp: float
+    kd: float
+    ki: float
+
+
+@cft.law
+def pid_law(P, i, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
+    d = q.shape[0]
+    for k in range(d):
+        work[k] = ah[k] - P.kp * e[k] - P.kd * ed[k] - P.ki * c[k]
+        dc[k] = e[k]
+        s[k] = ed[k] + (P.kp / P.kd) * e[k]
+        nn[k] = 0.0
+        tau1[k] = 0.0
+    for k in range(d):
+        t = h0[k]
+        for j in range(d):
+            t += M0[k, j] * work[j]
+        tau2[k] = t
+
+
+class PIDController(Part):
+    Config = PIDConfig
+    laws: ClassVar[dict[str, Any]] = {"control": pid_law}
+
+    def __init__(self, cfg: PIDConfig, *, n_robots: int, dof: int) -> None:
+        self.cfg = cfg
+        self.blocks = (("z", (dof,)),)
+        self.work_size = dof
+
+    def params(self) -> PIDParams:
+        return PIDParams(self.cfg.kp, self.cfg.kd, self.cfg.ki)
+
+
+cft.register_controller("test-pid", PIDController, table="pid")
+
+
+def test_user_controller_runs_compiled_through_simulate():
+    sc = cft.load_scenario("paper", ["controller.kind=test-pid", "controller.pid.ki=5.0", "simulation.t_end=6.0"])
+    assert sc.controller.pid.ki == 5.0
+    res = cft.simulate(sc, seed=0, progress=False)
+    ds = res.ds
+    assert "z" in ds and ds["z"].dims == ("time", "robot", "axis")
+    assert "ctrl_law = tests.test_extension.pid_law" in sc.build().kernel_source()
+    # computed torque on the nominal model: converges, and the state block integrates e_hat
+    e0, e1 = float(np.abs(ds["e"].isel(time=0)).max()), float(np.abs(ds["e"].isel(time=-1)).max())
+    assert e1 < 0.05 * e0  # the formation error shrinks twenty-fold
+    z, eh, t = ds["z"].values, ds["e_hat"].values, ds["time"].values
+    integral = np.concatenate([[0.0 * eh[0]], np.cumsum(0.5 * (eh[1:] + eh[:-1]) * np.diff(t)[:, None, None], 0)])
+    assert np.abs(z - integral).max() < 5e-3
+
+
+def test_user_controller_through_the_cli(tmp_path):
+    from cftlab.cli import app
+
+    path = tmp_path / "pid.toml"
+    text = cft.load_scenario("paper").to_toml()
+    assert "plugins = []" in text
+    path.write_text(text.replace("plugins = []", 'plugins = ["tests.test_extension"]')
+                    .replace('kind = "hfna"', 'kind = "test-pid"'))
+    r = CliRunner().invoke(app, ["run", str(path), "--t-end", "0.5", "--out", str(tmp_path / "out"),
+                                 "--no-progress"])
+    assert r.exit_code == 0, r.output
+    res = cft.Result.load(tmp_path / "out" / "result.nc")
+    assert res.attrs["controller"] == "test-pid" and "z" in res.ds
+
+
+def test_unknown_plugin_is_a_named_error(tmp_path):
+    import pytest
+
+    from cftlab.errors import ScenarioError
+    with pytest.raises(ScenarioError, match=r"^plugins\.0 = 'no_such_module_xyz': cannot import"):
+        cft.load_scenario("paper", ['plugins=["no_such_module_xyz"]'])

@@ -1,0 +1,150 @@
+"""Part laws against closed forms: powers, boundary-layer signs, deadzone, disturbance, leaders, RBF features,
+observer equilibrium, and the configuration rules of each part (checked in the part's file only)."""
+
+import math
+
+import numba as nb
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from cftlab.model import actuator as act
+from cftlab.model import disturbance as dist
+from cftlab.model import leaders as ld
+from cftlab.model import observer as obs
+from cftlab.model.local import hfna, rbf
+from cftlab.model.powers import odd_parity, sigp, smooth
+
+
+@nb.njit
+def _call_sigp(x, p):
+    return np.array([sigp(v, p) for v in x])
+
+
+@nb.njit
+def _call_smooth(x, mode, w):
+    return np.array([smooth(v, mode, w) for v in x])
+
+
+@nb.njit
+def _call_act(P, x):
+    return np.array([act.actuate(P, v) for v in x])
+
+
+@nb.njit
+def _call_obs(P, r, nxt, phi):
+    return obs.observer_law(P, r, nxt, phi)
+
+
+@nb.njit
+def _call_features(R, q, qd, m):
+    out = np.zeros(m)
+    rbf.features(R, q, qd, out, 0)
+    return out
+
+
+def test_sig_and_parity():
+    x = np.array([-4.0, -1.0, 0.0, 1.0, 9.0])
+    np.testing.assert_allclose(_call_sigp(x, 0.5), [-2.0, -1.0, 0.0, 1.0, 3.0])
+    from fractions import Fraction as F
+    assert not odd_parity(F(46, 45)) and odd_parity(F(1, 45)) and odd_parity(F(9, 7))
+    assert not odd_parity(F(2, 7)) and odd_parity(F(5, 7)) and not odd_parity(F(4, 6))
+    with pytest.raises(ValueError, match="even denominator"):
+        odd_parity(F(1, 2))
+
+
+def test_boundary_layer_signs():
+    x = np.array([-1.0, -0.01, 0.0, 0.01, 1.0])
+    np.testing.assert_allclose(_call_smooth(x, 2, 0.05), np.sign(x))
+    np.testing.assert_allclose(_call_smooth(x, 0, 0.05), np.tanh(x / 0.05), rtol=1e-15)
+    np.testing.assert_allclose(_call_smooth(x, 1, 0.05), [-1, -0.2, 0, 0.2, 1])
+
+
+def test_paper_deadzone_closed_form():
+    P = act.Actuator().params()
+    tau = np.linspace(-3, 3, 601)
+    want = np.where(tau >= 0.5, (1 - 0.3 * np.sin(tau)) * (tau - 0.5),
+                    np.where(tau <= -0.5, (0.8 - 0.2 * np.cos(tau)) * (tau + 0.5), 0.0))
+    np.testing.assert_allclose(_call_act(P, tau), want, rtol=1e-15, atol=1e-15)
+    sat = act.Actuator(act.ActuatorConfig(saturation=1.0)).params()
+    assert np.abs(_call_act(sat, tau)).max() == 1.0
+    ideal = act.Actuator(act.ActuatorConfig(kind="none")).params()
+    np.testing.assert_array_equal(_call_act(ideal, tau), tau)
+
+
+def test_deadzone_rules():
+    with pytest.raises(ValidationError, match="delta_l"):
+        act.ActuatorConfig(delta_l=1.0, delta_h=0.5)
+    with pytest.raises(ValidationError, match="sign-preserving"):
+        act.ActuatorConfig(right=[0.2, 0.3, 0.0])
+
+
+def test_leaders_closed_form_and_derivatives():
+    cfgs = [ld.CircleLeaderCfg(kind="circle", radius=1.5, omega=0.5, phase=0.3),
+            ld.SinusoidLeaderCfg(kind="sinusoid", amplitude=[1.0, 0.5], omega=[0.5, 0.7], offset=[0.3, -0.2]),
+            ld.PolynomialLeaderCfg(kind="polynomial", coefficients=[[0.1, 0.2], [0.3, -0.1], [0.05, 0.02],
+                                                                    [0.01, -0.003]])]
+    ls = ld.LeaderSet(cfgs, 2)
+    ts = np.linspace(0, 5, 11)
+    G = ls.gamma_many(ts)
+    th = 0.5 * ts + 0.3
+    np.testing.assert_allclose(G[:, 0, 0], np.stack([1.5 * np.cos(th), 1.5 * np.sin(th)], -1), atol=1e-14)
+    np.testing.assert_allclose(G[:, 0, 2], -0.25 * G[:, 0, 0], atol=1e-14)
+    c = np.array([[0.1, 0.2], [0.3, -0.1], [0.05, 0.02], [0.01, -0.003]])
+    x = sum(c[k] * ts[:, None] ** k for k in range(4))
+    v = sum(k * c[k] * ts[:, None] ** (k - 1) for k in range(1, 4))
+    a = sum(k * (k - 1) * c[k] * ts[:, None] ** (k - 2) for k in range(2, 4))
+    np.testing.assert_allclose(G[:, 2, 0], x, atol=1e-14)
+    np.testing.assert_allclose(G[:, 2, 1], v, atol=1e-14)
+    np.testing.assert_allclose(G[:, 2, 2], a, atol=1e-14)
+    # velocity is the derivative of position (central differences) for every kind
+    h = 1e-5
+    Gp, Gm = ls.gamma_many(ts + h), ls.gamma_many(ts - h)
+    np.testing.assert_allclose((Gp[:, :, 0] - Gm[:, :, 0]) / (2 * h), G[:, :, 1], atol=1e-8)
+    np.testing.assert_allclose((Gp[:, :, 1] - Gm[:, :, 1]) / (2 * h), G[:, :, 2], atol=1e-8)
+    assert ls.acceleration_bounds(5.0)[0] == pytest.approx(1.5 * 0.25)
+
+
+def test_paper_disturbance():
+    d = dist.Disturbance(dof=2)
+    P = d.params()
+    np.testing.assert_allclose(P.amplitude * np.cos(P.omega * 1.3 + P.phase), -0.1 * np.array([np.cos(1.3),
+                                                                                               np.sin(1.3)]))
+    from cftlab.errors import RuleError
+    with pytest.raises(RuleError, match="need 3 values each"):
+        dist.Disturbance(dof=3)
+
+
+@pytest.mark.parametrize(("width", "form", "lo", "hi"), [(20.0, "half", -2 * math.pi, 2 * math.pi),
+                                                         (0.8, "full", -3.0, 4.0), (0.05, "half", -1, 1)])
+def test_rbf_features_recurrence_equals_direct(width, form, lo, hi):
+    cfg = rbf.RBFConfig(n_neurons=10, width=width, form=form, center_range=[lo, hi])
+    net = rbf.RBFNetwork.from_config(cfg, 2)
+    R = net.params()
+    assert R.grid
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        q, qd = rng.uniform(-5, 5, 2), rng.uniform(-2, 2, 2)
+        z = np.concatenate([q, qd])
+        den = (2.0 if form == "half" else 1.0) * width**2
+        want = np.exp(-((z - net.centers) ** 2).sum(-1) / den)
+        got = _call_features(R, q, qd, 10)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-300)
+
+
+def test_observer_law_equilibrium_and_gains():
+    P = obs.FixedTimeObserver().params()
+    assert _call_obs(P, 0, 0.7, 0.0) == 0.7          # Phi = 0: x_hat' = v_hat
+    assert _call_obs(P, 2, 0.0, 0.0) == 0.0
+    phi = 0.3
+    assert _call_obs(P, 1, 0.0, phi) == pytest.approx(-(9 * phi**2 + 9 * math.sqrt(phi)), rel=1e-15)
+    Q = obs.FixedTimeObserver(obs.ObserverConfig(m1=3, n1=2, m2=2, n2=3, varsigma=0.5)).params()
+    assert _call_obs(Q, 2, 0.0, -phi) == pytest.approx(10 * phi**1.5 + 10 * phi ** (2 / 3) + 0.5, rel=1e-14)
+
+
+@pytest.mark.parametrize(("cfg", "pattern"), [
+    ({"m4": 9}, "m4 = 9: expected m4 < n4 = 9"), ({"n4": 15}, "n4 = 15: expected n4 < 2"),
+    ({"m3": 7}, "m3/n3 = 7/5"), ({"n3": 4}, "expected a positive odd integer")])
+def test_controller_rules_live_in_the_config(cfg, pattern):
+    with pytest.raises(ValidationError, match=pattern):
+        hfna.HFNAConfig(**cfg)
