@@ -115,11 +115,15 @@ def test_numpy_backend_is_a_clear_error():
         cft.load_scenario("paper", ["simulation.backend='numpy'"])
 
 
-def test_generated_network_runs():
+def test_large_network_robot_mode_equals_serial():
+    """Robots split over threads (stage by stage) give bit-identical results to one thread."""
     sc = generate(8, 40, seed=1, t_end=0.05)
     assert sc.graph.n_robots == 320
-    res = cft.simulate(sc, seed=0, progress=False)
-    assert np.isfinite(res.ds["q"].values).all() and res.ds.sizes["robot"] == 320
+    res = cft.simulate(sc, seed=0, progress=False, mode="robots")
+    ser = cft.simulate(sc, seed=0, progress=False, mode="serial")
+    for k in ("q", "xhat", "tau", "Khat_norm", "x0"):
+        np.testing.assert_array_equal(res.ds[k].values, ser.ds[k].values)
+    assert res.ds.sizes["robot"] == 320 and res.ds.sizes["time"] == 6
 
 
 def test_kernel_is_cached_on_disk_and_names_its_laws():

@@ -42,7 +42,7 @@ class ScenarioError(ConfigError):
         return (type(self), (self.key, self.message))
 
 
-class RuleError(ValueError):
+class RuleError(ConfigError):
     """Raised by a part's configuration validator: ``key`` is the field (relative to the part's table)
     and the message states the value and the rule. The scenario loader turns it into a
     :class:`ScenarioError` with the full key path (``controller.m4 = 9: expected m4 < n4 = 9``)."""

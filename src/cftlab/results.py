@@ -16,12 +16,14 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import xarray as xr
 
 from .errors import ResultError
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 __all__ = ["Result"]
 
@@ -97,8 +99,12 @@ class Result:
             raise ResultError(f"result file {str(path)!r} does not exist")
         try:
             if lazy:
+                import xarray as xr
+
                 ds = xr.open_dataset(path, engine="netcdf4")
             else:
+                import xarray as xr
+
                 with xr.open_dataset(path, engine="netcdf4") as ds:
                     ds = ds.load()
         except (OSError, ValueError) as exc:

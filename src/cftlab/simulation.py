@@ -15,7 +15,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import xarray as xr
 
 from .config import Scenario, load_scenario
 from .engine.assemble import SIGNALS
@@ -27,6 +26,18 @@ from .results import FORMAT, Result
 __all__ = ["n_steps", "simulate", "simulate_batch", "simulate_batch_tolerant"]
 
 LEADER_KEYS = ("x0", "v0", "a0")
+
+
+def _warm_io() -> None:
+    """Import xarray and netCDF4 and build a tiny Dataset: run in a thread while the (GIL-free) kernel
+    integrates, so that a command's first result costs no extra import time."""
+    try:
+        import netCDF4  # noqa: F401
+        import xarray as xr
+
+        xr.Dataset({"a": (("t",), np.zeros(2, np.float32))}, coords={"t": np.arange(2.0)})
+    except Exception:  # pragma: no cover - only a warm-up; the real import reports problems
+        pass
 
 
 def n_steps(span: float, dt: float, what: str = "t_end") -> int:
@@ -192,6 +203,10 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
     writer = _StreamWriter(Path(stream_to), model, sc, seeds[0], toml_text, draws[0]) \
         if stream_to is not None else None
     mode = mode or model.choose_mode(len(seeds))
+    import threading
+
+    warm = threading.Thread(target=_warm_io, daemon=True)
+    warm.start()
     t0 = _time.perf_counter()
     k = 0
     status = "interrupted"
@@ -225,6 +240,7 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
         if writer is not None:
             writer.close(status, _time.perf_counter() - t0)
     wall = _time.perf_counter() - t0
+    warm.join()
     if writer is not None:  # read lazily: the point of streaming is bounded memory
         return [Result.load(writer.path, lazy=True)]
     ts, rec, sig, lead = recs.view()
@@ -285,8 +301,10 @@ def simulate(scenario: Scenario | str, seed: int | None = None, **kwargs: Any) -
 
 
 def _dataset(model, sc: Scenario, ts: np.ndarray, rec: np.ndarray, sig: np.ndarray, lead: np.ndarray, seed: int,
-             wall: float, toml_text: str, draw: tuple[np.ndarray, ...], batch: int) -> xr.Dataset:
+             wall: float, toml_text: str, draw: tuple[np.ndarray, ...], batch: int) -> Any:
     """The result Dataset of one sample from its float32 records (views, no copies)."""
+    import xarray as xr
+
     from . import __version__
 
     topo = model.topology

@@ -181,9 +181,6 @@ class ScenarioBase(Config):
             for key, v in tab.model_dump().items():
                 if isinstance(v, list) and len(v) not in (1, N):
                     return [(f"robots.{which}.{key}", f"{len(v)} values given; expected 1 or graph.n_robots = {N}")]
-        c = self.controller  # type: ignore[attr-defined]
-        if isinstance(c.beta, list) and len(c.beta) != N:
-            return [("controller.beta", f"{len(c.beta)} values given; expected a number or {N} values")]
         s = self.simulation
         from ..engine.tableau import n_steps
 

@@ -20,6 +20,7 @@ on disk by :mod:`cftlab.engine.codegen`.
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 from functools import cached_property
@@ -33,7 +34,9 @@ from ..errors import ConfigError, SimulationDiverged
 from .linalg import solve_default
 from .tableau import TABLEAUX, Tableau
 
-__all__ = ["SIGNALS", "StateLayout", "System"]
+__all__ = ["ROBOTS_MODE_MIN", "SIGNALS", "StateLayout", "System"]
+
+ROBOTS_MODE_MIN = 1000   # single samples of at least this many robots split their robots over threads
 
 Arr = NDArray[np.float64]
 SIGNALS = ("s", "e_hat", "ed_hat", "tau", "tau1", "tau2", "psi", "F", "eps", "e", "ed", "xtilde", "vtilde", "atilde")
@@ -444,9 +447,14 @@ class System:
             return max(1, os.cpu_count() or 1)
 
     def choose_mode(self, batch: int) -> str:
-        """``serial`` or ``samples`` (threads own whole samples: the kernel releases the GIL, and idle threads
-        wait passively, so a loaded machine degrades to one core instead of spinning)."""
-        return "samples" if batch >= 2 and self.threads() >= 2 else "serial"
+        """``serial``, ``samples`` (threads own whole samples) or ``robots`` (threads share the robots of one
+        large sample, stage by stage). The kernels release the GIL and idle threads wait passively, so a loaded
+        machine degrades to one core instead of spinning."""
+        if self.threads() < 2:
+            return "serial"
+        if batch >= 2:
+            return "samples"
+        return "robots" if self.n_robots >= ROBOTS_MODE_MIN else "serial"
 
     def run(self, X: Arr, k0: int, k1: int, h: float, stride: int, final: bool, mode: str | None = None
             ) -> tuple[NDArray[np.float32], NDArray[np.float32], Arr, NDArray[np.int64]]:
@@ -458,8 +466,10 @@ class System:
         """
         B = X.shape[0]
         mode = mode or self.choose_mode(B)
-        if mode not in ("serial", "samples"):
-            raise ValueError(f"mode = {mode!r}: expected 'serial' or 'samples'")
+        if mode not in ("serial", "samples", "robots"):
+            raise ValueError(f"mode = {mode!r}: expected 'serial', 'samples' or 'robots'")
+        if mode == "robots" and B != 1:
+            raise ValueError("mode 'robots' advances a single sample")
         nr = self.n_records(k0, k1, stride, final)
         lay = self.layout
         REC = np.zeros((nr, B, lay.n_robots, lay.n_rec), dtype=np.float32)
@@ -472,6 +482,9 @@ class System:
         fn = self.kernel.run_serial
         consts = self._consts()
         cc = np.ascontiguousarray(tab.c)
+        if mode == "robots":
+            self._run_robots(X, k0, k1, h, stride, final, hA, hB, cc, REC, RSIG, RLEAD, FAIL, consts)
+            return REC, RSIG, RLEAD, FAIL
         T = min(self.threads(), B) if mode == "samples" else 1
         if T <= 1:
             fn(X, int(k0), int(k1), float(h), int(stride), bool(final), hA, hB, cc, REC, RSIG, RLEAD, FAIL, *consts)
@@ -495,6 +508,48 @@ class System:
         with ThreadPoolExecutor(T) as pool:
             list(pool.map(work, range(T)))
         return REC, RSIG, RLEAD, FAIL
+
+    def _run_robots(self, X: Arr, k0: int, k1: int, h: float, stride: int, final: bool, hA: Arr, hB: Arr, cc: Arr,
+                    REC: Any, RSIG: Any, RLEAD: Arr, FAIL: Any, consts: tuple[Any, ...]) -> None:
+        """One sample, robots split over threads; the threads meet after every stage (a barrier per phase)."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        k = self.kernel
+        x = X[0]
+        n = x.size
+        lay = self.layout
+        N = lay.n_robots
+        S = len(hB)
+        T = self.threads()
+        KS = np.empty((S, n))
+        Yb = np.empty(n)
+        SG = np.zeros((N, len(SIGNALS), lay.dof))
+        Gs = [np.zeros((len(self.leaders), 3, lay.dof)) for _ in range(T)]
+        rb = [(N * j) // T for j in range(T + 1)]
+        sb = [(n * j) // T for j in range(T + 1)]
+        r0 = -(-k0 // stride)
+        with ThreadPoolExecutor(T) as pool:
+            def phase(f: Any) -> list[Any]:
+                return list(pool.map(f, range(T)))
+
+            def evaluate(ts: float, Y: Arr, DY: Arr, want: bool) -> None:
+                phase(lambda j: k.eval_range(rb[j], rb[j + 1], ts, Y, DY, SG, want, Gs[j], *consts))
+
+            for kk in range(k0, k1):
+                want = kk % stride == 0
+                for st in range(S):
+                    if st > 0:
+                        phase(lambda j, st=st: k.combine_range(sb[j], sb[j + 1], x, KS, Yb, st, hA))
+                    evaluate(kk * h + cc[st] * h, x if st == 0 else Yb, KS[st], want and st == 0)
+                    if want and st == 0:
+                        k.record_one(kk // stride - r0, 0, x, SG, Gs[0], REC, RSIG, RLEAD, *consts[:5], consts[11])
+                bad = sum(phase(lambda j: k.update_range(sb[j], sb[j + 1], x, KS, hB)))
+                if bad != 0.0 or not math.isfinite(bad):
+                    FAIL[0] = kk + 1
+                    return
+            if final and k1 % stride == 0:
+                evaluate(k1 * h, x, KS[0], True)
+                k.record_one(k1 // stride - r0, 0, x, SG, Gs[0], REC, RSIG, RLEAD, *consts[:5], consts[11])
 
     # ------------------------------------------------------------------ initial state and errors
     def initial_state(self, q0: Arr, qd0: Arr, xi0: Arr | None = None) -> Arr:

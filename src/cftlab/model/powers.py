@@ -13,7 +13,7 @@ from fractions import Fraction
 
 from ..engine.part import law
 
-__all__ = ["MODES", "absp", "odd_parity", "sgn", "sigp", "smooth"]
+__all__ = ["MODES", "absp", "odd_parity", "sgn", "sigp", "sigp2", "smooth"]
 
 MODES = {"tanh": 0, "sat": 1, "sign": 2}
 
@@ -31,18 +31,31 @@ def odd_parity(frac: Fraction) -> bool:
 
 @law
 def sigp(x, p):
-    r""":math:`\mathrm{sig}(x)^p=\mathrm{sgn}(x)|x|^p`, 0 at 0."""
+    r""":math:`\mathrm{sig}(x)^p=\mathrm{sgn}(x)|x|^p` for p > 0, 0 at 0 (as exp(p log|x|): cheaper than pow)."""
     if x > 0.0:
-        return x**p
+        return math.exp(p * math.log(x))
     if x < 0.0:
-        return -((-x) ** p)
+        return -math.exp(p * math.log(-x))
     return 0.0
 
 
 @law
 def absp(x, p):
-    r""":math:`|x|^p`."""
-    return abs(x) ** p
+    r""":math:`|x|^p` for p > 0, 0 at 0."""
+    return math.exp(p * math.log(abs(x))) if x != 0.0 else 0.0
+
+
+@law
+def sigp2(x, p, q):
+    r""":math:`(\mathrm{sig}(x)^p, \mathrm{sig}(x)^q)` from one logarithm."""
+    if x == 0.0:
+        return 0.0, 0.0
+    lx = math.log(abs(x))
+    a = math.exp(p * lx)
+    b = math.exp(q * lx)
+    if x < 0.0:
+        return -a, -b
+    return a, b
 
 
 @law
@@ -55,7 +68,13 @@ def sgn(x):
 def smooth(x, mode, width):
     r"""Implementation of :math:`\mathrm{sgn}(x)`: mode 0 ``tanh(x/width)``, 1 ``sat(x/width)``, 2 exact sign."""
     if mode == 0:
-        return math.tanh(x / width)
+        v = x / width
+        if v > 20.0:
+            return 1.0
+        if v < -20.0:
+            return -1.0
+        t = math.expm1(2.0 * v)     # tanh(v) = (e^2v - 1)/(e^2v + 1), one expm1
+        return t / (t + 2.0)
     if mode == 1:
         v = x / width
         return 1.0 if v > 1.0 else (-1.0 if v < -1.0 else v)

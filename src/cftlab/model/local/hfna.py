@@ -35,7 +35,7 @@ from pydantic import Field, field_validator, model_validator
 
 from ...engine.part import Config, Part, law
 from ...errors import RuleError
-from ..powers import MODES, sigp, smooth
+from ..powers import MODES, absp, sigp2, smooth
 from .rbf import RBFConfig, RBFNetwork, RBFParams, features
 
 __all__ = ["HFNAConfig", "HFNAController"]
@@ -112,14 +112,15 @@ def control(P, i, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
     for k in range(d):
         ek = e[k]
         edk = ed[k]
-        ea = abs(ek) ** P.a
+        ea = absp(ek, P.a)
         D = P.eta0 + P.sigma0 * ea
         w = edk / D
-        tw = abs(w) ** P.p_n
+        tw = absp(w, P.p_n)
         sk = ek + w * tw
         s[k] = sk
         gam = -P.sigma0 * P.a * (ea / ek if ek != 0.0 else 0.0)
-        delta = P.sigma4 * sigp(sk, P.p_hi) + P.eta4 * sigp(sk, P.p_lo)
+        hi, lo = sigp2(sk, P.p_hi, P.p_lo)
+        delta = P.sigma4 * hi + P.eta4 * lo
         work[k] = ah[k] - gam * edk * edk / D - P.p_lo * D * D * (w / tw if w != 0.0 else 0.0) - delta
     for k in range(d):
         t = h0[k]

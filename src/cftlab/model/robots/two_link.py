@@ -21,13 +21,13 @@ from numpy.typing import ArrayLike, NDArray
 from pydantic import Field
 
 from ...engine.part import Config, law
-from ...errors import ConfigError
+from ...errors import ConfigError, RuleError
 from .base import Robot
 
 __all__ = ["TwoLinkArm", "TwoLinkConfig", "paper_parameters"]
 
 PHYSICAL_KEYS = ("m1", "m2", "l1", "l2", "chi1", "chi2")
-PosList = list[Annotated[float, Field(gt=0, allow_inf_nan=False)]]
+PosList = list[Annotated[float, Field(allow_inf_nan=False)]]   # > 0: checked once, in from_physical
 
 
 class TwoLinkConfig(Config):
@@ -154,7 +154,7 @@ class TwoLinkArm(Robot):
         for name, a in zip(PHYSICAL_KEYS, arrs, strict=True):
             bad = np.flatnonzero(~np.isfinite(a) | (a <= 0))
             if bad.size:
-                raise ConfigError(f"TwoLinkArm.from_physical: {name}[{bad[0]}] = {a[bad[0]]}, expected > 0")
+                raise RuleError(name, f"= {a[bad[0]]} for robot {bad[0] + 1}: expected a finite value > 0")
         I1, I2 = m1_ * l1_**2 / 3.0, m2_ * l2_**2 / 3.0
         lam = np.stack([
             m1_ * c1**2 + m2_ * (l1_**2 + c2**2) + I1 + I2,

@@ -1,0 +1,51 @@
+"""The engine benchmark keeps running: ``benchmarks/bench_engine.py --short`` end to end (about a minute)."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_engine.py"
+CASES = ("paper", "numpy", "gen-100", "gen-1000", "gen-10000", "batch", "batch2", "batch2-loaded", "compile", "cli")
+
+
+def _numbers(obj, path="") -> list[tuple[str, float]]:
+    """Every numeric leaf (booleans excluded) of a JSON value, with its path."""
+    if isinstance(obj, bool):
+        return []
+    if isinstance(obj, int | float):
+        return [(path, float(obj))]
+    if isinstance(obj, dict):
+        return [x for k, v in obj.items() for x in _numbers(v, f"{path}.{k}")]
+    if isinstance(obj, list):
+        return [x for j, v in enumerate(obj) for x in _numbers(v, f"{path}[{j}]")]
+    return []
+
+
+def test_bench_engine_short(tmp_path):
+    out = tmp_path / "bench.json"
+    proc = subprocess.run([sys.executable, str(BENCH), "--short", "--json", str(out)], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    assert "target (issue)" in proc.stdout
+    res = json.loads(out.read_text())
+    assert res["mode"] == "short"
+    assert set(res["cases"]) == set(CASES)
+    for name in CASES:
+        case = res["cases"][name]
+        assert case["rows"], name
+        nums = _numbers(case, name)
+        assert nums, name
+        bad = [(p, v) for p, v in nums if not (math.isfinite(v) and v > 0)]
+        assert not bad, bad
+        for row in case["rows"]:
+            assert row["min_s"] <= row["median_s"]
+    for k, v in res["derived"].items():
+        assert math.isfinite(v) and v > 0, (k, v)
+    assert res["derived"]["compiled_over_numpy"] > 5
+    assert res["derived"]["compiled_kernel_over_numpy"] > 5
+    assert len(res["targets"]) == 6
+    assert all(t["verdict"].startswith(("met", "not met")) for t in res["targets"])
