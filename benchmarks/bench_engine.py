@@ -395,25 +395,54 @@ def targets(cases: dict, short: bool) -> list[dict]:
         ok = med <= target if op == "<=" else med >= target
         ok_min = mn <= target if op == "<=" else mn >= target
         verdict = "met" if ok else ("not met (the minimum meets it)" if ok_min else "not met")
+        if name.startswith("batch memory") and not ok and b["mb_per_sample_incremental"] <= target:
+            verdict = "not met on peak RSS / B (met on the increment above the pre-batch peak)"
         if short:
             verdict += " [short mode: indicative only]"
         rows.append({"target": name, "measured": text, "verdict": verdict, "met": ok})
     return rows
 
 
+def _cpu_snapshot() -> tuple[float, float, float] | None:
+    """(wall, busy CPU seconds of the whole machine from /proc/stat, CPU seconds of our waited-for children)."""
+    try:
+        with open("/proc/stat") as f:
+            vals = [int(v) for v in f.readline().split()[1:9]]
+    except (OSError, ValueError):
+        return None
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    busy = (sum(vals) - vals[3] - vals[4]) / os.sysconf("SC_CLK_TCK")          # minus idle and iowait
+    return time.perf_counter(), busy, ru.ru_utime + ru.ru_stime
+
+
+def _foreign_cores(a, b) -> float | None:
+    """Mean number of cores used by processes other than this benchmark between two snapshots."""
+    if a is None or b is None or b[0] <= a[0]:
+        return None
+    return max(0.0, (b[1] - a[1]) - (b[2] - a[2])) / (b[0] - a[0])
+
+
 def print_report(res: dict) -> None:
     cases, d = res["cases"], res["derived"]
     hdr = (f"{'case':<14} {'timed quantity':<46} {'N':>6} {'B':>4} {'steps':>6} {'min s':>9} {'median s':>9} "
-           f"{'robot-steps/s':>14} {'peak MB':>8}")
+           f"{'robot-steps/s':>14} {'peak MB':>8} {'other cores':>11}")
     print(hdr)
     print("-" * len(hdr))
     for name, c in cases.items():
         for j, r in enumerate(c["rows"]):
             peak = f"{c['peak_rss_mb']:.0f}" if j == 0 else ""
+            fo = res["foreign_cores"].get(name)
+            other = ("-" if fo is None else f"{fo:.2f}") if j == 0 else ""
             print(f"{name if j == 0 else '':<14} {r['label']:<46} {r.get('N', '-'):>6} {r.get('B', '-'):>4} "
                   f"{r.get('steps', '-'):>6} {r['min_s']:>9.4f} {r['median_s']:>9.4f} "
-                  f"{_fmt_rate(r.get('robot_steps_per_s')):>14} {peak:>8}")
+                  f"{_fmt_rate(r.get('robot_steps_per_s')):>14} {peak:>8} {other:>11}")
     print()
+    print("other cores: mean CPU use of processes outside this benchmark during the case (from /proc/stat)")
+    busy = {k: v for k, v in res["foreign_cores"].items() if v is not None and v > 0.25}
+    if busy:
+        print(f"WARNING: other processes used {max(busy.values()):.2f} core(s) at most during "
+              f"{', '.join(busy)} (of {res['cores']} usable): those timings are inflated, and the cases that "
+              "use both cores (batch, batch2, batch2-loaded) do not show the engine's scaling.")
     print(f"robot-steps/s from the minimum wall; min and median over {res['repeat']} repeat(s)")
     p = cases["paper"]
     print(f"paper: warm-up simulate (kernel compile or cache load) {p['warmup_s']:.2f} s")
@@ -469,11 +498,13 @@ def main() -> None:
           f"core(s), CFTLAB_THREADS = {os.environ.get('CFTLAB_THREADS', '(unset)')}")
     print(f"load average before (1/5/15 min): {load_before[0]:.2f} {load_before[1]:.2f} {load_before[2]:.2f}")
     sys.stdout.flush()
-    cases = {}
+    cases, foreign = {}, {}
     for name in CASES:
         cmd = [sys.executable, __file__, "--case", name, "--repeat", str(repeat)] + (["--short"] if args.short else [])
         t0 = time.perf_counter()
+        snap = _cpu_snapshot()
         out = subprocess.run(cmd, capture_output=True, text=True)
+        foreign[name] = _foreign_cores(snap, _cpu_snapshot())
         if out.returncode != 0:
             sys.stderr.write(out.stderr)
             raise SystemExit(f"case {name} failed (exit {out.returncode})")
@@ -481,7 +512,7 @@ def main() -> None:
         print(f"  case {name:<14} done in {time.perf_counter() - t0:6.1f} s", file=sys.stderr, flush=True)
     load_after = os.getloadavg()
     res = {"mode": mode, "repeat": repeat, "cores": cores, "load_before": list(load_before),
-           "load_after": list(load_after), "cases": cases}
+           "load_after": list(load_after), "cases": cases, "foreign_cores": foreign}
     res["derived"] = derive(cases)
     res["targets"] = targets(cases, args.short)
     res["total_s"] = time.perf_counter() - t_start

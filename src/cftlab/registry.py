@@ -77,33 +77,21 @@ def register_leader(cls: type) -> None:
 
 
 def _register_packaged() -> None:
-    from .model import leaders as ld
-    from .model.local.hfna import HFNAController
-    from .model.local.ntsm import NTSMController
-    from .model.local.pd import PDController
-    from .model.robots.three_link import ThreeLinkArm
-    from .model.robots.two_link import TwoLinkArm
+    """Every module of the packaged layers registers its own kinds through a ``register(registry)`` function, so
+    that a new packaged controller, robot or leader is one new file (found here by name)."""
+    import importlib
+    import pkgutil
+    import sys
 
-    def hfna(compensation: bool, sign: str | None) -> Callable[..., Any]:
-        def build(common: Any, sub: Any, n_robots: int, dof: int) -> Any:
-            return HFNAController(common.hfna_config(), n_robots=n_robots, dof=dof, compensation=compensation,
-                                  sign=sign)
-        return build
+    from .model import leaders, local, robots
 
-    def ntsm(common: Any, sub: Any, n_robots: int, dof: int) -> Any:
-        return NTSMController(sub, n_robots=n_robots, dof=dof, beta=common.beta, sign=common.sign,
-                              boundary_layer=common.boundary_layer)
-
-    for kind, b, doc in (("hfna", hfna(True, None), "the paper's HFNA local layer, eq. (6)"),
-                         ("ft-no-compensation", hfna(False, None), "HFNA without the neural/adaptive part"),
-                         ("smc-sign", hfna(True, "sign"), "HFNA with the exact sign")):
-        CONTROLLERS[kind] = ControllerSpec(kind, b, None, None, doc)
-    register_controller("pd-consensus", PDController, table="pd", doc="linear distributed PD")
-    register_controller("ntsm", NTSMController, table="ntsm", build=ntsm, doc="Feng, Yu & Man (2002) NTSM")
-    register_robot(TwoLinkArm)
-    register_robot(ThreeLinkArm)
-    for cls in (ld.CircleLeader, ld.SinusoidLeader, ld.PolynomialLeader, ld.PythonLeader):
-        register_leader(cls)
+    me = sys.modules[__name__]
+    for pkg in (local, robots):
+        for info in sorted(pkgutil.iter_modules(pkg.__path__), key=lambda m: m.name):
+            mod = importlib.import_module(f"{pkg.__name__}.{info.name}")
+            if hasattr(mod, "register"):
+                mod.register(me)
+    leaders.register(me)
 
 
 _register_packaged()

@@ -418,3 +418,8 @@ class LeaderSet:
                 bound = float(sampled[k])
             out[k] = bound
         return out
+
+
+def register(registry: Any) -> None:
+    for cls in (CircleLeader, SinusoidLeader, PolynomialLeader, PythonLeader):
+        registry.register_leader(cls)

@@ -189,3 +189,17 @@ class HFNAController(Part):
                           (c.n4 - c.m4) / c.m4, c.m3 / c.n3, c.m4 / c.n4, float(c.alpha1), float(c.alpha2),
                           float(c.leakage), MODES[self.sign], float(c.boundary_layer), self.compensation,
                           self.beta, self.rbf.n_neurons, self.rbf.params())
+
+
+def register(registry: Any) -> None:
+    """The paper's controller and its two variants (``ft-no-compensation``, ``smc-sign``)."""
+    def kind(compensation: bool, sign: str | None) -> Any:
+        def build(common: Any, sub: Any, n_robots: int, dof: int) -> HFNAController:
+            return HFNAController(common.hfna_config(), n_robots=n_robots, dof=dof, compensation=compensation,
+                                  sign=sign)
+        return build
+
+    for name, b, doc in (("hfna", kind(True, None), "the paper's HFNA local layer, eq. (6)"),
+                         ("ft-no-compensation", kind(False, None), "HFNA without the neural/adaptive part"),
+                         ("smc-sign", kind(True, "sign"), "HFNA with the exact sign")):
+        registry.CONTROLLERS[name] = registry.ControllerSpec(name, b, None, None, doc)

@@ -89,3 +89,11 @@ class NTSMController(Part):
         c = self.cfg
         return NTSMParams(float(c.gamma), c.p / c.q, 2.0 - c.p / c.q, c.q / c.p, c.k + self.beta, MODES[self.sign],
                           self.boundary_layer)
+
+
+def register(registry: Any) -> None:
+    def build(common: Any, sub: NTSMConfig, n_robots: int, dof: int) -> NTSMController:
+        return NTSMController(sub, n_robots=n_robots, dof=dof, beta=common.beta, sign=common.sign,
+                              boundary_layer=common.boundary_layer)
+
+    registry.register_controller("ntsm", NTSMController, table="ntsm", build=build, doc="Feng, Yu & Man (2002) NTSM")

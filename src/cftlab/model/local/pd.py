@@ -58,3 +58,7 @@ class PDController(Part):
 
     def params(self) -> PDParams:
         return PDParams(float(self.cfg.kp), float(self.cfg.kd))
+
+
+def register(registry: Any) -> None:
+    registry.register_controller("pd-consensus", PDController, table="pd", doc="linear distributed PD")

@@ -363,3 +363,7 @@ def _min_eigenvalue_on_grid(lam: NDArray[np.float64], steps: int = 72) -> NDArra
     M[..., 1, 2] = M[..., 2, 1] = L[7] + L[5] * c3
     M[..., 2, 2] = L[7]
     return np.linalg.eigvalsh(M)[..., 0].min(axis=1)
+
+
+def register(registry: Any) -> None:
+    registry.register_robot(ThreeLinkArm)

@@ -178,3 +178,7 @@ class TwoLinkArm(Robot):
 
     def __repr__(self) -> str:
         return f"TwoLinkArm(n_robots={self.n_robots}, g={self.g})"
+
+
+def register(registry: Any) -> None:
+    registry.register_robot(TwoLinkArm)
