@@ -57,11 +57,20 @@ def test_simulated_scalar_system_settles_before_exact_bound():
     x0 = np.array([1e2, 1e3, 1e4, 1e5, 1e6])
     tstar = B.settling_time(sigma, eta, p, q, "exact")
     f = lambda t, x: -sigma * np.sign(x) * np.abs(x) ** p - eta * np.sign(x) * np.abs(x) ** q  # noqa: E731
-    from scipy.integrate import solve_ivp
-
-    ts = np.arange(0.0, 3.5 + 5e-4, 1e-3)
-    sol = solve_ivp(f, (0.0, 3.5), x0, method="LSODA", t_eval=ts, rtol=1e-10, atol=1e-12)
-    xs = sol.y.T
+    h, n = 1e-4, 35_000  # classical RK4, written out (the engine's integrator is tested in test_engine.py)
+    x = x0.astype(float)
+    rec = [x.copy()]
+    for k in range(n):
+        t = k * h
+        k1 = f(t, x)
+        k2 = f(t + h / 2, x + h / 2 * k1)
+        k3 = f(t + h / 2, x + h / 2 * k2)
+        k4 = f(t + h, x + h * k3)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if (k + 1) % 10 == 0:
+            rec.append(x.copy())
+    ts = np.arange(len(rec)) * 10 * h
+    xs = np.array(rec)
     for j, x in enumerate(x0):
         settled = ts[np.argmax(np.abs(xs[:, j]) < 1e-6)]
         assert np.abs(xs[ts >= settled, j]).max() < 1e-6

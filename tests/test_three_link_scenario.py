@@ -23,10 +23,20 @@ def test_three_link_formation_converges(runs):
 
 
 @pytest.mark.parametrize("kind", ["ft-no-compensation", "smc-sign", "pd-consensus", "ntsm"])
-def test_every_controller_runs_on_three_joints(kind):
-    sc = cft.load_scenario("three_link", [f"controller.kind={kind}", "simulation.t_end=0.5"])
-    r = cft.simulate(sc, seed=0, progress=False)
-    assert r.ds["tau"].shape == (51, 6, 3) and np.isfinite(r.ds["tau"].values).all()
+def test_every_controller_evaluates_on_three_joints(kind):
+    """Every controller kind builds and evaluates on d = 3 (regression check: finite values, right shapes, and
+    the plant equation M qdd = psi - h - d holds for the recorded signals)."""
+    sc = cft.load_scenario("three_link", [f"controller.kind={kind}"])
+    model = sc.build()
+    rng = np.random.default_rng(0)
+    x = model.initial_state(rng.uniform(-1, 1, (6, 3)), rng.uniform(-1, 1, (6, 3)))
+    sig = model.signals(0.3, x)
+    assert sig["tau"].shape == (1, 6, 3) and all(np.isfinite(v).all() for v in sig.values())
+    q, qd = model.layout.unpack(x)["q"], model.layout.unpack(x)["qd"]
+    M = model.plant.inertia(q)
+    lhs = np.einsum("nij,nj->ni", M, sig["qdd"][0])
+    dist = np.array([-0.1 * np.cos(0.3), -0.1 * np.sin(0.3), -0.1 * np.cos(0.3)])
+    np.testing.assert_allclose(lhs, sig["psi"][0] - model.plant.bias(q, qd) - dist, atol=1e-10)
 
 
 def test_offsets_must_have_d_values():

@@ -6,7 +6,8 @@ the part laws injected as module globals; numba's ``cache=True`` then stores the
 so any later process (a sweep worker, a Dask worker, the next ``cftlab run``) loads it without compiling.
 
 The file name hashes the generated source, the numba version and the source files of every module whose
-laws are inlined (all of cftlab, plus the files of user-registered parts), so editing a law never reuses
+laws are inlined (cftlab's ``model/`` and ``engine/``, plus the files of user-registered parts), so editing a
+law never reuses
 stale machine code. ``CFTLAB_CACHE_DIR`` overrides the directory (default ``~/.cache/cftlab/kernels``).
 """
 
@@ -42,7 +43,9 @@ def _package_digest() -> str:
 
     h = hashlib.sha256(numba.__version__.encode())
     root = Path(__file__).resolve().parents[1]
-    for p in sorted(root.rglob("*.py")):
+    # the kernels inline code from the model parts and the engine only; other modules cannot change them
+    for p in sorted([*(root / "model").rglob("*.py"), *(root / "engine").rglob("*.py"),
+                     *(root / "engine").glob("*.tmpl")]):
         h.update(str(p.relative_to(root)).encode())
         h.update(p.read_bytes())
     return h.hexdigest()
