@@ -94,4 +94,4 @@ def test_unknown_plugin_is_a_named_error(tmp_path):
 
     from cftlab.errors import ScenarioError
     with pytest.raises(ScenarioError, match=r"^plugins\.0 = 'no_such_module_xyz': cannot import"):
-        cft.load_scenario("paper", ['plugins=["no_such_module_xyz"]'])
+        cft.load_scenario("paper", ['plugins=["no_such_module_xyz"]'], allow_python=True)

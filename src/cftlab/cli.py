@@ -105,6 +105,15 @@ def _write_outputs(out: Path, files: dict[str, Any]) -> None:
             tmp.unlink(missing_ok=True)
 
 
+@app.callback()
+def _options(allow_python: Annotated[bool, typer.Option(
+        "--allow-python", help="Allow a scenario to import the Python modules it names (plugins, python "
+                               "leaders). Off by default: opening someone else's scenario must not run their code.")
+        ] = False) -> None:
+    if allow_python:
+        os.environ["CFTLAB_ALLOW_PYTHON"] = "1"
+
+
 @app.command()
 def run(scenario: ScenarioArg = "paper",
         seed: Annotated[int | None, typer.Option(help="Seed of the initial state (default: the scenario's).")] = None,

@@ -125,24 +125,24 @@ class SweepPlan:
                 "sample_seeds": self.seeds}
 
 
-def _scenario_for(scenario_toml: str, point: dict[str, Any]):
+def _scenario_for(scenario_toml: str, point: dict[str, Any], allow_python: bool = False):
     import tomllib
 
     from .config import Scenario
 
-    sc = Scenario.from_dict(tomllib.loads(scenario_toml), source="sweep")
+    sc = Scenario.from_dict(tomllib.loads(scenario_toml), source="sweep", allow_python=allow_python)
     return sc.with_overrides(point) if point else sc
 
 
-def _run_chunk(scenario_toml: str, point: dict[str, Any], seeds: list[int], indices: list[int]
-               ) -> list[tuple[int, str, Any]]:
+def _run_chunk(scenario_toml: str, point: dict[str, Any], seeds: list[int], indices: list[int],
+               allow_python: bool = False) -> list[tuple[int, str, Any]]:
     """Worker: one batched integration; returns ``(index, "ok", Dataset)`` or ``(index, "failed", message)``.
 
     A divergence fails only the sample that diverged (the others are run again without it).
     """
     from .simulation import simulate_batch_tolerant
 
-    res = simulate_batch_tolerant(_scenario_for(scenario_toml, point), seeds, progress=False)
+    res = simulate_batch_tolerant(_scenario_for(scenario_toml, point, allow_python), seeds, progress=False)
     out = []
     for idx, seed in zip(indices, seeds, strict=True):
         r = res[seed]
@@ -248,7 +248,8 @@ def run_sweep(scenario: Any, samples: int, seed: int, out: str | os.PathLike[str
             n_computed += 1
         bar.update(n_done, n_failed, n_computed, time.perf_counter() - t0)
 
-    args = [(plan.scenario_toml, points[p], [plan.seeds[i % samples] for i in ix], ix) for p, ix in todo]
+    allow = bool(getattr(scenario, "_allow_python", False))
+    args = [(plan.scenario_toml, points[p], [plan.seeds[i % samples] for i in ix], ix, allow) for p, ix in todo]
     try:
         if scheduler:
             try:

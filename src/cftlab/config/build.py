@@ -35,7 +35,11 @@ def build_system(sc: Any, check_graph: bool = True) -> Any:
     from ..model.disturbance import Disturbance
     from ..model.leaders import LeaderSet
     from ..model.observer import FixedTimeObserver
+    from .loader import check_importable
 
+    for k, lc in enumerate(sc.leaders):
+        if lc.kind == "python":
+            check_importable(f"leaders.{k}.target", lc.target.partition(":")[0], sc._allow_python)
     topo = topology(sc)
     if check_graph:
         topo.check()

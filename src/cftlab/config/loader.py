@@ -19,24 +19,46 @@ from ..errors import RuleError, ScenarioError
 __all__ = ["apply_overrides", "from_dict", "load_scenario", "packaged_scenarios", "parse_override"]
 
 
-def from_dict(data: dict[str, Any], source: str = "<memory>") -> Any:
-    """Validate a raw mapping into a scenario (schema, then the cross-table rules)."""
+def python_allowed(flag: bool = False) -> bool:
+    """May a scenario import the Python modules it names? Only with ``allow_python=True``, ``--allow-python`` or
+    ``CFTLAB_ALLOW_PYTHON=1`` (a module this process has already imported is always fine: no new code runs)."""
+    import os
+
+    return flag or os.environ.get("CFTLAB_ALLOW_PYTHON") == "1"
+
+
+def check_importable(key: str, module: str, allow: bool) -> None:
+    """Refuse to import ``module`` named by a scenario unless allowed or already imported."""
+    import sys
+
+    if module in sys.modules or python_allowed(allow):
+        return
+    raise ScenarioError(key, f"= {module!r}: the scenario asks to import and run this Python module; "
+                        "allow it with --allow-python (CLI), allow_python=True (Python) or CFTLAB_ALLOW_PYTHON=1")
+
+
+def from_dict(data: dict[str, Any], source: str = "<memory>", allow_python: bool = False) -> Any:
+    """Validate a raw mapping into a scenario (schema, then the cross-table rules).
+
+    ``allow_python``: let the scenario import the modules it names (``plugins``, ``python`` leaders).
+    """
     from .schema import scenario_model
 
-    _import_plugins(data)
+    _import_plugins(data, allow_python)
     model = scenario_model()
     try:
         sc = model.model_validate(data)
     except ValidationError as exc:
         raise _first_error(exc, source) from None
     sc._source = source
+    sc._allow_python = allow_python
     bad = sc.cross_check()
     if bad:
         raise ScenarioError(*bad[0])
     return sc
 
 
-def _import_plugins(data: dict[str, Any]) -> None:
+def _import_plugins(data: dict[str, Any], allow: bool) -> None:
     """Import the modules listed in ``plugins`` (they register their parts) before the schema is built."""
     import importlib
 
@@ -44,6 +66,7 @@ def _import_plugins(data: dict[str, Any]) -> None:
     if not isinstance(plugins, list) or not all(isinstance(p, str) for p in plugins):
         raise ScenarioError("plugins", f"= {_short(plugins)}: expected a list of module names")
     for k, name in enumerate(plugins):
+        check_importable(f"plugins.{k}", name, allow)
         try:
             importlib.import_module(name)
         except Exception as exc:
@@ -100,8 +123,14 @@ def packaged_scenarios() -> list[str]:
     return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
 
 
-def load_scenario(name_or_path: str | Path, overrides: list[str] | dict[str, Any] | None = None) -> Any:
-    """Load a packaged scenario by name (``"paper"``) or a TOML file by path, then apply overrides."""
+def load_scenario(name_or_path: str | Path, overrides: list[str] | dict[str, Any] | None = None, *,
+                  allow_python: bool = False) -> Any:
+    """Load a packaged scenario by name (``"paper"``) or a TOML file by path, then apply overrides.
+
+    ``allow_python=True`` lets the scenario import the Python modules it names (``plugins``, ``python``
+    leaders); without it such a scenario is refused with a one-line error (a module already imported by this
+    process is fine).
+    """
     text, source = _read(name_or_path)
     try:
         data = tomllib.loads(text)
@@ -109,7 +138,7 @@ def load_scenario(name_or_path: str | Path, overrides: list[str] | dict[str, Any
         raise ScenarioError("", f"{source}: not valid TOML ({exc})") from None
     if overrides:
         data = apply_overrides(data, overrides)
-    return from_dict(data, source=source)
+    return from_dict(data, source=source, allow_python=allow_python)
 
 
 def _read(name_or_path: str | Path) -> tuple[str, str]:

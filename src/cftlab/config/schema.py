@@ -151,6 +151,7 @@ class ScenarioBase(Config):
     initial: InitialCfg = Field(default_factory=InitialCfg)
 
     _source: str = PrivateAttr(default="<memory>")
+    _allow_python: bool = PrivateAttr(default=False)
 
     @property
     def dof(self) -> int:
@@ -226,9 +227,10 @@ def _scenario_methods() -> None:
     from .build import build_system, sample_initial, topology
     from .loader import apply_overrides, from_dict
 
-    def from_dict_(cls: type, data: dict[str, Any], source: str = "<memory>") -> ScenarioBase:
+    def from_dict_(cls: type, data: dict[str, Any], source: str = "<memory>", allow_python: bool = False
+                   ) -> ScenarioBase:
         """Validate a raw mapping; raises :class:`~cftlab.errors.ScenarioError` naming the first problem."""
-        return from_dict(data, source)
+        return from_dict(data, source, allow_python)
 
     def to_dict(self: ScenarioBase) -> dict[str, Any]:
         """The scenario as a plain mapping. Sub-tables of plugin controllers other than the chosen one are left
@@ -253,7 +255,7 @@ def _scenario_methods() -> None:
 
     def with_overrides(self: ScenarioBase, overrides: list[str] | dict[str, Any]) -> ScenarioBase:
         """A new scenario with ``key.path=value`` overrides applied and validated again."""
-        return from_dict(apply_overrides(self.to_dict(), overrides), self._source)
+        return from_dict(apply_overrides(self.to_dict(), overrides), self._source, self._allow_python)
 
     ScenarioBase.from_dict = classmethod(from_dict_)  # type: ignore[attr-defined]
     ScenarioBase.to_dict = to_dict  # type: ignore[attr-defined]

@@ -7,8 +7,7 @@ so any later process (a sweep worker, a Dask worker, the next ``cftlab run``) lo
 
 The file name hashes the generated source, the numba version and the source files of every module whose
 laws are inlined (cftlab's ``model/`` and ``engine/``, plus the files of user-registered parts), so editing a
-law never reuses
-stale machine code. ``CFTLAB_CACHE_DIR`` overrides the directory (default ``~/.cache/cftlab/kernels``).
+law never reuses stale machine code. ``CFTLAB_CACHE_DIR`` overrides the directory (default ``~/.cache/cftlab/kernels``).
 """
 
 from __future__ import annotations
