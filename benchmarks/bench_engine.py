@@ -106,19 +106,19 @@ def _paper(t_end: float):
     return cft.load_scenario("paper", {"simulation.t_end": t_end})
 
 
-def _kernel_row(sc, label: str, repeat: int) -> dict:
-    """``System.run`` alone (serial) over the scenario's whole horizon, after a warm call."""
+def _kernel_row(sc, label: str, repeat: int, mode: str = "serial") -> dict:
+    """``System.run`` alone in ``mode`` over the scenario's whole horizon, after a warm call."""
     import numpy as np
 
     model = sc.build()
     s = sc.simulation
     n, stride = round(s.t_end / s.dt), round(s.record_every / s.dt)
     x0 = np.ascontiguousarray(model.initial_state(*sc.sample_initial(0))[None])
-    model.run(x0.copy(), 0, stride, s.dt, stride, True, "serial")            # warm (kernel load, first call)
+    model.run(x0.copy(), 0, stride, s.dt, stride, True, mode)                # warm (kernel load, first call)
 
     def once():
         X = x0.copy()
-        return model.run(X, 0, n, s.dt, stride, True, "serial")
+        return model.run(X, 0, n, s.dt, stride, True, mode)
     return _row(label, _repeat(once, repeat), model.layout.n_robots, 1, n)
 
 
@@ -133,7 +133,7 @@ def case_paper(cfg: dict, repeat: int) -> dict:
     steps = round(T / DT)
     rows = [_row(f"cft.simulate paper {T:g} s", _repeat(lambda: cft.simulate(sc, seed=0, progress=False), repeat),
                  PAPER_N, 1, steps),
-            _kernel_row(sc, f"System.run alone, {steps} steps", repeat)]
+            _kernel_row(sc, f"System.run alone serial, {steps} steps", repeat)]
     return {"rows": rows, "warmup_s": warm, "peak_rss_mb": _peak_mb()}
 
 
@@ -166,9 +166,13 @@ def case_gen(cfg: dict, repeat: int, N: int) -> dict:
     t0 = time.perf_counter()
     cft.simulate(sc, seed=0, t_end=0.01, progress=False)                   # warm-up
     warm = time.perf_counter() - t0
-    rows = [_row(f"cft.simulate {K}x{ROBOTS_PER_CLUSTER}", _repeat(lambda: cft.simulate(sc, seed=0, progress=False),
-                                                                   repeat), N, 1, steps),
-            _kernel_row(sc, f"System.run alone {K}x{ROBOTS_PER_CLUSTER}", repeat)]
+    auto = sc.build().choose_mode(1)                                        # the mode cft.simulate picks
+    name = f"{K}x{ROBOTS_PER_CLUSTER}"
+    rows = [_row(f"cft.simulate {name} (mode {auto})", _repeat(lambda: cft.simulate(sc, seed=0, progress=False),
+                                                                 repeat), N, 1, steps),
+            _kernel_row(sc, f"System.run alone {name} serial", repeat)]
+    if auto != "serial":
+        rows.append(_kernel_row(sc, f"System.run alone {name} {auto}", repeat, auto))
     return {"rows": rows, "N": N, "generate_s": gen_s, "warmup_s": warm, "peak_rss_mb": _peak_mb()}
 
 
@@ -378,7 +382,8 @@ def targets(cases: dict, short: bool) -> list[dict]:
          f"{p_run['median_s']:.3f} s)"),
         ("N = 10,000: >= 1.5 M robot-steps/s", ">=", T["n10000_rate"], g["robot_steps_per_s_median"],
          g["robot_steps_per_s"], f"{_fmt_rate(g['robot_steps_per_s'])} / {_fmt_rate(g['robot_steps_per_s_median'])}"
-         f" (System.run alone {_fmt_rate(cases['gen-10000']['rows'][1]['robot_steps_per_s'])})"),
+         " (System.run alone " + ", ".join(f"{r['label'].rsplit(' ', 1)[1]} {_fmt_rate(r['robot_steps_per_s'])}"
+                                          for r in cases["gen-10000"]["rows"][1:]) + ")"),
         (f"batch of 256: >= 1.8 M robot-steps/s (B = {b['B']})", ">=", T["batch_rate"],
          b["rows"][0]["robot_steps_per_s_median"], b["rows"][0]["robot_steps_per_s"],
          f"{_fmt_rate(b['rows'][0]['robot_steps_per_s'])} / {_fmt_rate(b['rows'][0]['robot_steps_per_s_median'])}"),
@@ -424,7 +429,7 @@ def _foreign_cores(a, b) -> float | None:
 
 def print_report(res: dict) -> None:
     cases, d = res["cases"], res["derived"]
-    hdr = (f"{'case':<14} {'timed quantity':<46} {'N':>6} {'B':>4} {'steps':>6} {'min s':>9} {'median s':>9} "
+    hdr = (f"{'case':<14} {'timed quantity':<50} {'N':>6} {'B':>4} {'steps':>6} {'min s':>9} {'median s':>9} "
            f"{'robot-steps/s':>14} {'peak MB':>8} {'other cores':>11}")
     print(hdr)
     print("-" * len(hdr))
@@ -433,7 +438,7 @@ def print_report(res: dict) -> None:
             peak = f"{c['peak_rss_mb']:.0f}" if j == 0 else ""
             fo = res["foreign_cores"].get(name)
             other = ("-" if fo is None else f"{fo:.2f}") if j == 0 else ""
-            print(f"{name if j == 0 else '':<14} {r['label']:<46} {r.get('N', '-'):>6} {r.get('B', '-'):>4} "
+            print(f"{name if j == 0 else '':<14} {r['label']:<50} {r.get('N', '-'):>6} {r.get('B', '-'):>4} "
                   f"{r.get('steps', '-'):>6} {r['min_s']:>9.4f} {r['median_s']:>9.4f} "
                   f"{_fmt_rate(r.get('robot_steps_per_s')):>14} {peak:>8} {other:>11}")
     print()
@@ -450,7 +455,15 @@ def print_report(res: dict) -> None:
           f"System.run alone {d['compiled_kernel_over_numpy']:.1f}x")
     gens = sorted((c for k, c in cases.items() if k.startswith("gen-")), key=lambda c: c["N"])
     print(f"cost exponent in N (log time-per-step vs log N, N = {gens[0]['N']}..{gens[-1]['N']}): "
-          f"cft.simulate {d['cost_exponent_simulate']:.2f}, System.run alone {d['cost_exponent_kernel']:.2f}")
+          f"cft.simulate {d['cost_exponent_simulate']:.2f} (modes: "
+          f"{', '.join(c['rows'][0]['label'].rsplit('mode ', 1)[1].rstrip(')') for c in gens)}), "
+          f"System.run alone serial {d['cost_exponent_kernel']:.2f}")
+    for c in gens:
+        if len(c["rows"]) > 2:
+            r1, r2 = c["rows"][1], c["rows"][2]
+            print(f"N = {c['N']}: System.run {r2['label'].rsplit(' ', 1)[1]} mode is "
+                  f"{r1['min_s'] / r2['min_s']:.2f}x as fast as serial (min), {r1['median_s'] / r2['median_s']:.2f}x "
+                  "(median)")
     b = cases["batch"]
     print(f"batch of {b['B']}: {_fmt_rate(d['batch_rate'])} robot-steps/s, peak RSS {b['peak_rss_mb']:.0f} MB "
           f"= {b['mb_per_sample']:.2f} MB/sample ({b['mb_per_sample_incremental']:.2f} MB/sample above the "

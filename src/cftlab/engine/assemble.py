@@ -36,7 +36,8 @@ from .tableau import TABLEAUX, Tableau
 
 __all__ = ["ROBOTS_MODE_MIN", "SIGNALS", "StateLayout", "System"]
 
-ROBOTS_MODE_MIN = 1000   # single samples of at least this many robots split their robots over threads
+ROBOTS_MODE_MIN = 5000   # single samples of at least this many robots split their robots over threads
+                         # (measured: 0.73x of serial at N = 1000, 1.2-1.5x at N = 10,000 on 2 cores)
 
 Arr = NDArray[np.float64]
 SIGNALS = ("s", "e_hat", "ed_hat", "tau", "tau1", "tau2", "psi", "F", "eps", "e", "ed", "xtilde", "vtilde", "atilde")
