@@ -36,6 +36,10 @@ def _warm_io() -> None:
         import xarray as xr
 
         xr.Dataset({"a": (("t",), np.zeros(2, np.float32))}, coords={"t": np.arange(2.0)})
+        import importlib.util
+
+        if importlib.util.find_spec("distributed") is not None:  # xarray's to_netcdf looks for a dask client
+            import distributed  # noqa: F401
     except Exception:  # pragma: no cover - only a warm-up; the real import reports problems
         pass
 
