@@ -61,24 +61,25 @@ class ActuatorParams(NamedTuple):
 
 
 @law
+def slope(c, tau):
+    r"""Slope function :math:`g(\tau)=c_0+c_s\sin\tau+c_c\cos\tau` (terms with a zero coefficient skipped)."""
+    sl = c[0]
+    if c[1] != 0.0:
+        sl += c[1] * math.sin(tau)
+    if c[2] != 0.0:
+        sl += c[2] * math.cos(tau)
+    return sl
+
+
+@law
 def actuate(P, tau):
     r""":math:`\psi(\tau)` of one torque component."""
     out = tau
     if P.deadzone:
         if tau - P.delta_h >= 0.0:
-            sl = P.right[0]
-            if P.right[1] != 0.0:
-                sl += P.right[1] * math.sin(tau)
-            if P.right[2] != 0.0:
-                sl += P.right[2] * math.cos(tau)
-            out = sl * (tau - P.delta_h)
+            out = slope(P.right, tau) * (tau - P.delta_h)
         elif tau - P.delta_l <= 0.0:
-            sl = P.left[0]
-            if P.left[1] != 0.0:
-                sl += P.left[1] * math.sin(tau)
-            if P.left[2] != 0.0:
-                sl += P.left[2] * math.cos(tau)
-            out = sl * (tau - P.delta_l)
+            out = slope(P.left, tau) * (tau - P.delta_l)
         else:
             out = 0.0
     if out > P.limit:
