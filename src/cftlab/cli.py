@@ -87,6 +87,62 @@ def _summary_table(summary: dict[str, Any], title: str):
     return t
 
 
+class _OutDir:
+    """The run directory, prepared before any simulation: created, checked writable, locked against a concurrent
+    run (an exclusive ``flock`` on the directory itself), and refused if it holds a result unless ``force``.
+    :meth:`discard` removes it again if this run created it and wrote nothing."""
+
+    def __init__(self, out: Path, force: bool) -> None:
+        import fcntl
+
+        self.out = out
+        self.created = False
+        self.fd = -1
+        try:
+            if out.exists() and not out.is_dir():
+                raise OSError(f"{out} exists and is not a directory")
+            self.created = not out.exists()
+            out.mkdir(parents=True, exist_ok=True)
+            fd, probe = tempfile.mkstemp(prefix=".tmp-probe-", dir=out)
+            os.close(fd)
+            os.unlink(probe)
+            self.fd = os.open(out, os.O_RDONLY)
+        except OSError as exc:
+            self.discard()
+            _fail(f"--out = {str(out)!r}: cannot write there ({exc.strerror or exc})")
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self.discard()
+            _fail(f"--out = {str(out)!r}: another cftlab run is writing into this directory; wait for it or "
+                  "choose another --out")
+        if (out / "result.nc").exists() and not force:
+            self.discard()
+            _fail(f"--out = {str(out)!r}: the directory already holds a result; pass --force to replace it or "
+                  "choose another --out")
+        stale = out / "figures"
+        if stale.is_dir() and force:
+            import shutil
+
+            shutil.rmtree(stale, ignore_errors=True)
+
+    def discard(self) -> None:
+        """Release the lock; remove the directory if this run created it and it is still empty."""
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
+        if self.created:
+            try:
+                self.out.rmdir()
+            except OSError:
+                pass
+
+    def release(self) -> None:
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
+
+
 def _write_outputs(out: Path, files: dict[str, Any]) -> None:
     """Write every output to a temporary name first, then rename all: no half-written directory."""
     out.mkdir(parents=True, exist_ok=True)
@@ -126,14 +182,21 @@ def run(scenario: ScenarioArg = "paper",
         generate: Annotated[str | None, typer.Option(help="Generate the network instead: n_clusters=K,"
                                                      "robots_per_cluster=n[,seed=s,t_end=T].")] = None,
         backend: Annotated[str | None, typer.Option(help="auto or numba (the compiled engine).")] = None,
-        stream: Annotated[bool, typer.Option("--stream", help="Write DIR/result.nc chunk by chunk while running "
-                                             "(bounded memory; an interrupted run leaves a valid file).")] = False,
+        stream: Annotated[bool, typer.Option("--stream", help="Write the result chunk by chunk while running "
+                                             "(bounded memory) to DIR/result.partial.nc, renamed to DIR/result.nc "
+                                             "when complete; an interrupted run leaves a valid partial file.")
+                          ] = False,
+        force: Annotated[bool, typer.Option("--force", help="Replace a result already in DIR.")] = False,
         progress: Annotated[bool, typer.Option(help="Show a progress bar on long runs.")] = True) -> None:
-    """Simulate a scenario; write DIR/result.nc and DIR/summary.json and print a summary table."""
+    """Simulate a scenario; write DIR/result.nc and DIR/summary.json and print a summary table.
+
+    Exit codes: 0 done, 2 bad input (nothing written), 3 the simulation diverged (nothing written, or a
+    streamed run's DIR/result.partial.nc with status = diverged)."""
     from .errors import CftlabError
 
     t_start = time.perf_counter()
     out_dir: Path | None = None
+    lock: _OutDir | None = None
     try:
         sc = _load_or_generate(scenario, set_, generate)
         ov = {k: v for k, v in (("simulation.dt", dt), ("simulation.t_end", t_end),
@@ -143,12 +206,16 @@ def run(scenario: ScenarioArg = "paper",
         sc.topology().check()
         from .simulation import simulate
 
-        out_dir = out if out is not None else Path("runs") / f"{sc.name}-seed{sc.simulation.seed}"
-        res = simulate(sc, sc.simulation.seed, progress=progress,
-                       stream_to=(out_dir / "result.nc") if stream else None)
+        stem = Path(scenario).stem if scenario.endswith(".toml") else sc.name
+        out_dir = out if out is not None else Path("runs") / f"{stem}-seed{sc.simulation.seed}"
+        lock = _OutDir(out_dir, force)
+        partial = out_dir / "result.partial.nc"
+        res = simulate(sc, sc.simulation.seed, progress=progress, stream_to=partial if stream else None)
     except CftlabError as exc:
-        if stream and out_dir is not None and (out_dir / "result.nc").exists():
-            _console(stderr=True).print(f"partial result (status and last_time inside): {out_dir / 'result.nc'}")
+        if stream and out_dir is not None and (out_dir / "result.partial.nc").exists():
+            _console(stderr=True).print(f"partial result (status and last_time inside): {partial}")
+        if lock is not None:
+            lock.discard()
         _fail(str(exc), 3 if type(exc).__name__ == "SimulationDiverged" else 2)
     summ = res.summary()
     summ["total_wall_time_s"] = time.perf_counter() - t_start
@@ -160,6 +227,13 @@ def run(scenario: ScenarioArg = "paper",
     if not stream:
         files["result.nc"] = lambda p: res.ds.to_netcdf(p, engine="netcdf4")
     _write_outputs(out_dir, files)
+    if stream:
+        res.ds.close()
+        os.replace(partial, out_dir / "result.nc")
+        from .results import Result
+
+        res = Result.load(out_dir / "result.nc", lazy=True)
+    lock.release()
     con = _console()
     con.print(_summary_table(summ, f"cftlab run {sc.name} (seed {sc.simulation.seed}, {sc.simulation.integrator}, "
                                    f"dt = {sc.simulation.dt:g} s, t_end = {sc.simulation.t_end:g} s)"))
@@ -318,7 +392,14 @@ def summary(result: Annotated[Path, typer.Argument(help="A result.nc written by 
         res = Result.load(result)
     except CftlabError as exc:
         _fail(str(exc))
-    _console().print(_summary_table(res.summary(), f"{result}"))
+    status = res.attrs.get("status", "complete")
+    con = _console()
+    if status != "complete":
+        con.print(f"[bold red]status: {status}[/] — the run stopped at t = {float(res.attrs.get('last_time', 0)):g} s "
+                  f"of {float(res.attrs.get('t_end', 0)):g} s; the metrics below describe that part only")
+    con.print(_summary_table(res.summary(), f"{result} (status {status})"))
+    if status != "complete":
+        raise typer.Exit(4)
 
 
 @app.command()

@@ -1,0 +1,120 @@
+"""The run directory is safe: checked and locked before simulating, never overwritten without --force, never
+left half-written; streamed and diverged runs say what they hold. Exit codes: 2 bad input, 3 divergence,
+4 ``summary`` of a result that is not complete."""
+
+import fcntl
+import os
+import time
+
+import numpy as np
+import pytest
+import xarray as xr
+from typer.testing import CliRunner
+
+import cftlab as cft
+from cftlab.cli import app
+
+runner = CliRunner()
+SHORT = ["--t-end", "0.2", "--no-progress"]
+
+
+def test_second_run_into_a_locked_directory_is_refused(tmp_path):
+    out = tmp_path / "o"
+    out.mkdir()
+    fd = os.open(out, os.O_RDONLY)
+    fcntl.flock(fd, fcntl.LOCK_EX)  # what a concurrent run holds
+    try:
+        r = runner.invoke(app, ["run", "paper", "--out", str(out), *SHORT])
+    finally:
+        os.close(fd)
+    assert r.exit_code == 2 and "another cftlab run is writing into this directory" in r.output
+    assert not any(out.iterdir())
+
+
+def test_existing_result_needs_force_and_stale_figures_go(tmp_path):
+    out = tmp_path / "o"
+    assert runner.invoke(app, ["run", "paper", "--out", str(out), *SHORT]).exit_code == 0
+    (out / "figures").mkdir()
+    r = runner.invoke(app, ["run", "paper", "--out", str(out), "--seed", "5", *SHORT])
+    assert r.exit_code == 2 and "already holds a result; pass --force" in r.output
+    assert cft.Result.load(out / "result.nc").seed == 0
+    r = runner.invoke(app, ["run", "paper", "--out", str(out), "--seed", "5", "--force", *SHORT])
+    assert r.exit_code == 0, r.output
+    assert cft.Result.load(out / "result.nc").seed == 5 and not (out / "figures").exists()
+
+
+def test_streamed_divergence_keeps_the_complete_run_and_says_where_it_stopped(tmp_path):
+    out = tmp_path / "o"
+    assert runner.invoke(app, ["run", "paper", "--out", str(out), *SHORT]).exit_code == 0
+    before = (out / "summary.json").read_text()
+    r = runner.invoke(app, ["run", "paper", "--out", str(out), "--force", "--stream", "--t-end", "1.0",
+                            "--set", "initial.qd=[-1000.0, 1000.0]", "--no-progress"])
+    assert r.exit_code == 3, r.output
+    # the complete run is untouched; the partial one sits beside it with its status
+    assert (out / "summary.json").read_text() == before
+    assert cft.Result.load(out / "result.nc").attrs["status"] == "complete"
+    with xr.open_dataset(out / "result.partial.nc") as ds:
+        assert ds.attrs["status"] == "diverged"
+        assert ds.attrs["last_time"] < 1.0 and float(ds["time"].values[-1]) == pytest.approx(ds.attrs["last_time"])
+        assert np.all(np.any(ds["q"].values != 0, axis=(1, 2)))  # no zero-filled rows after the divergence
+    s = runner.invoke(app, ["summary", str(out / "result.partial.nc")])
+    assert s.exit_code == 4 and "status: diverged" in s.output
+
+
+def test_streamed_run_is_renamed_when_complete(tmp_path):
+    out = tmp_path / "o"
+    r = runner.invoke(app, ["run", "paper", "--out", str(out), "--stream", *SHORT])
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in out.iterdir()) == ["result.nc", "summary.json"]
+    assert cft.Result.load(out / "result.nc").attrs["status"] == "complete"
+
+
+@pytest.mark.parametrize("make_bad", ["file", "under-file", "read-only"])
+def test_unwritable_out_is_refused_before_simulating(tmp_path, make_bad):
+    if make_bad == "file":
+        out = tmp_path / "f"
+        out.write_text("x")
+    elif make_bad == "under-file":
+        (tmp_path / "f").write_text("x")
+        out = tmp_path / "f" / "sub"
+    else:
+        if os.geteuid() == 0:
+            out = tmp_path / "ro"
+            out.mkdir()
+            os.system(f"chattr +i {out} 2>/dev/null")  # root ignores mode bits; an immutable dir refuses writes
+            if os.access(out, os.W_OK) and not _immutable(out):
+                pytest.skip("cannot make a read-only directory as root here")
+        else:
+            out = tmp_path / "ro"
+            out.mkdir(mode=0o500)
+    t = time.perf_counter()
+    try:
+        r = runner.invoke(app, ["run", "paper", "--out", str(out), "--t-end", "15", "--no-progress"])
+    finally:
+        os.system(f"chattr -i {out} 2>/dev/null")
+    assert r.exit_code == 2 and "cannot write there" in r.output, r.output
+    assert time.perf_counter() - t < 10  # refused before the 15 s simulation
+
+
+def _immutable(path) -> bool:
+    try:
+        (path / "probe").write_text("x")
+    except OSError:
+        return True
+    (path / "probe").unlink()
+    return False
+
+
+def test_huge_seed_is_a_one_line_error_and_leaves_nothing(tmp_path):
+    out = tmp_path / "o"
+    r = runner.invoke(app, ["run", "paper", "--seed", str(2**64), "--out", str(out), *SHORT])
+    assert r.exit_code == 2 and "simulation.seed" in r.output and "\n" not in r.output.strip()
+    assert not out.exists()
+
+
+def test_default_directory_is_named_after_the_file(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    path = tmp_path / "mine.toml"
+    path.write_text(cft.load_scenario("paper").to_toml())
+    assert runner.invoke(app, ["run", str(path), *SHORT]).exit_code == 0
+    assert (tmp_path / "runs" / "mine-seed0" / "result.nc").is_file()
