@@ -52,6 +52,8 @@ def _load_or_generate(scenario: str, overrides: list[str] | None, generate: str 
 def _fmt(v: Any) -> str:
     if v is None:
         return "never"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
     if isinstance(v, float):
         return f"{v:.4g}"
     return str(v)
@@ -70,6 +72,7 @@ def _summary_table(summary: dict[str, Any], title: str):
         ("  band", "tracking_band", "rad"),
         ("all |e_i| within ±fine band from", "tracking_time_fine", "s"),
         ("  fine band", "tracking_band_fine", "rad"),
+        ("settled (all |e_i| within ±band until the end)", "settled", ""),
         ("final max |e_i|", "final_max_abs_e", "rad"),
         ("final max |ė_i|", "final_max_abs_ed", "rad/s"),
         ("peak |τ|", "peak_abs_tau", "N·m"),
@@ -81,9 +84,13 @@ def _summary_table(summary: dict[str, Any], title: str):
     t.add_column("metric")
     t.add_column("value", justify="right")
     t.add_column("unit")
+    short = summary.get("final_time", 0.0) < summary.get("after", 5.0)
     for label, key, unit in rows:
         if key in summary:
-            t.add_row(label, _fmt(summary[key]), unit)
+            value = _fmt(summary[key])
+            if key == "peak_abs_tau_after" and short:
+                value = f"n/a (run shorter than {summary.get('after', 5.0):g} s)"
+            t.add_row(label, value, unit)
     return t
 
 
@@ -162,12 +169,21 @@ def _write_outputs(out: Path, files: dict[str, Any]) -> None:
 
 
 @app.callback()
-def _options(allow_python: Annotated[bool, typer.Option(
+def _options(ctx: typer.Context, allow_python: Annotated[bool, typer.Option(
         "--allow-python", help="Allow a scenario to import the Python modules it names (plugins, python "
                                "leaders). Off by default: opening someone else's scenario must not run their code.")
         ] = False) -> None:
-    if allow_python:
+    if allow_python:  # for this command only (worker processes inherit it), restored when it ends
+        old = os.environ.get("CFTLAB_ALLOW_PYTHON")
         os.environ["CFTLAB_ALLOW_PYTHON"] = "1"
+
+        def restore() -> None:
+            if old is None:
+                os.environ.pop("CFTLAB_ALLOW_PYTHON", None)
+            else:
+                os.environ["CFTLAB_ALLOW_PYTHON"] = old
+
+        ctx.call_on_close(restore)
 
 
 @app.command()
@@ -267,7 +283,8 @@ def _figures(res, out: Path, baseline_path: Path | None, progress: bool, fig11: 
 
 @app.command("figures")
 def figures_cmd(result: Annotated[Path, typer.Argument(help="A result.nc written by 'cftlab run'.")],
-                out: Annotated[Path, typer.Option(help="Directory for the PNG and PDF files.")] = Path("figures"),
+                out: Annotated[Path | None, typer.Option(help="Directory for the PNG and PDF files (default: "
+                                                         "figures/ next to the result).")] = None,
                 baseline: Annotated[Path | None, typer.Option(help="result.nc of the ft-no-compensation run for "
                                                               "Fig. 11 (default: simulate it).")] = None,
                 fig11: Annotated[bool, typer.Option(help="Produce Fig. 11 (needs the companion run).")] = True,
@@ -278,9 +295,10 @@ def figures_cmd(result: Annotated[Path, typer.Argument(help="A result.nc written
 
     try:
         res = Result.load(result)
+        res.check_variables(("q", "e", "tau", "xtilde", "x0"), "figures")
     except CftlabError as exc:
         _fail(str(exc))
-    _figures(res, out, baseline, progress, fig11)
+    _figures(res, out if out is not None else result.parent / "figures", baseline, progress, fig11)
 
 
 @app.command()
@@ -291,6 +309,9 @@ def animate(result: Annotated[Path, typer.Argument(help="A result.nc written by 
             frames: Annotated[int, typer.Option(help="Number of frames.")] = 150) -> None:
     """Animate the formations moving, with the leaders and the formation outlines."""
     from .errors import CftlabError
+
+    if out.suffix.lower() not in (".gif", ".mp4"):
+        _fail(f"--out = {str(out)!r}: expected a .gif or .mp4 file name")
     from .plots import animate as _animate
     from .results import Result
 

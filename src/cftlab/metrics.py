@@ -73,6 +73,8 @@ def summary(ds: xr.Dataset, observer_tol: float = 1e-2, band: float = 0.1, fine_
         "peak_abs_tau_after": float(tau[late].max()) if late.any() else None,
         "after": after,
         "final_varpi_max": float(ds["varpi"].isel(time=-1).max()) if "varpi" in ds else 0.0,
+        # settled: every |e_i| inside the band from some time on until the end of the run
+        "settled": tracking_time(ds, band) is not None,
     }
     return {k: _clean(v) for k, v in out.items()}
 

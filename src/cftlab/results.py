@@ -58,7 +58,23 @@ class Result:
 
         from .config import Scenario
 
-        return Scenario.from_dict(tomllib.loads(self.ds.attrs["scenario_toml"]), source="result")
+        text = self.ds.attrs.get("scenario_toml")
+        if not isinstance(text, str) or not text.strip():
+            raise ResultError("result: the attribute scenario_toml is missing or empty, so the scenario of this run "
+                              "is unknown")
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ResultError(f"result: the attribute scenario_toml is not valid TOML ({exc})") from None
+        # never imports code named by the file (plugins, python leaders) unless this process already has it
+        return Scenario.from_dict(data, source="result")
+
+    def check_variables(self, names: tuple[str, ...], what: str) -> None:
+        """Raise :class:`ResultError` naming the first of ``names`` missing from the file (needed for ``what``)."""
+        for n in names:
+            if n not in self.ds:
+                raise ResultError(f"result: variable {n!r} is missing; {what} needs it (a file from another tool, "
+                                  "or written by hand?)")
 
     def summary(self, **kwargs: Any) -> dict[str, Any]:
         """Headline metrics (:func:`cftlab.metrics.summary`) plus the run's identity."""
@@ -95,6 +111,9 @@ class Result:
         open and reads variables on access (bounded memory for large streamed runs).
         """
         path = Path(path)
+        if path.is_dir():
+            hint = " (try DIR/result.nc)" if (path / "result.nc").is_file() else ""
+            raise ResultError(f"result file {str(path)!r} is a directory; expected a result.nc file{hint}")
         if not path.is_file():
             raise ResultError(f"result file {str(path)!r} does not exist")
         try:

@@ -19,7 +19,7 @@ import numpy as np
 from .config import Scenario, load_scenario
 from .engine.assemble import SIGNALS
 from .engine.tableau import n_steps as _n_steps
-from .errors import ConfigError
+from .errors import ConfigError, RuleError, ScenarioError
 from .graph import GRAPH_CONVENTION
 from .results import FORMAT, Result
 
@@ -42,6 +42,29 @@ def _warm_io() -> None:
             import distributed  # noqa: F401
     except Exception:  # pragma: no cover - only a warm-up; the real import reports problems
         pass
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available now (``MemAvailable`` of /proc/meminfo), or None where unknown."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
+def _check_memory(need: int, n_records: int, n_robots: int, batch: int) -> None:
+    """Refuse up front a run whose records would not fit in memory, with the estimate and the ways out."""
+    avail = available_memory()
+    if avail is None or need <= 0.8 * avail:
+        return
+    raise ConfigError(f"simulation: the records of this run need about {need / 2**30:.1f} GiB ({n_records:,} "
+                      f"recorded times x {n_robots:,} robots x {batch} sample(s)), more than the "
+                      f"{avail / 2**30:.1f} GiB available; record less often (simulation.record_every) or "
+                      "stream the result to disk (--stream)")
 
 
 def n_steps(span: float, dt: float, what: str = "t_end") -> int:
@@ -187,7 +210,10 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
     n = n_steps(s.t_end, s.dt)
     stride = n_steps(s.record_every, s.dt, "record_every")
     if model.leaders.has_table:
-        model.leaders.tabulate(s.t_end, s.dt / 2)
+        try:
+            model.leaders.tabulate(s.t_end, s.dt / 2)
+        except RuleError as exc:
+            raise ScenarioError(f"leaders.{exc.key}", exc.message) from None
     draws = [(initial or sc.sample_initial)(seed) for seed in seeds]
     X = np.ascontiguousarray(np.stack([model.initial_state(*dr) for dr in draws]))
     if not np.isfinite(X).all():
@@ -197,6 +223,8 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
     if chunk_records is None:
         chunk_records = int(max(1, min(100, 2e8 / per_record)))
     n_total = model.n_records(0, n, stride, True)
+    if stream_to is None:
+        _check_memory(n_total * per_record + 8 * X.size * 6, n_total, lay.n_robots, len(seeds))
     recs = _Records(model, chunk_records + 1 if stream_to is not None else n_total, len(seeds))
     toml_text = sc.to_toml()
     if callable(progress):

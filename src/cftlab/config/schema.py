@@ -192,6 +192,9 @@ class ScenarioBase(Config):
                 return [("simulation", str(exc))]
         if s.record_every < s.dt * (1 - 1e-9):
             return [("simulation.record_every", f"= {s.record_every}: expected >= dt = {s.dt}")]
+        if s.record_every > s.t_end * (1 + 1e-9):
+            return [("simulation.record_every", f"= {s.record_every}: expected <= t_end = {s.t_end} (otherwise only "
+                     "t = 0 is recorded)")]
         return []
 
 

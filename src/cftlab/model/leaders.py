@@ -346,13 +346,17 @@ class LeaderSet:
             for j, t in enumerate(ts):
                 try:
                     out = func(float(t))
-                    arr = np.asarray(out, dtype=float)
                 except Exception as exc:  # a user function: report, do not crash
                     raise RuleError(f"{k}.target", f"= {self.configs[k].target!r} raised {type(exc).__name__} at "
                                     f"t = {t:.6g}: {exc}") from None
+                try:
+                    arr = np.asarray(out, dtype=float)
+                except (TypeError, ValueError):
+                    arr = np.empty(0)
                 if arr.shape != (3, self.dim):
-                    raise RuleError(f"{k}.target", f"= {self.configs[k].target!r} returned shape {arr.shape} at "
-                                    f"t = {t:.6g}; expected (x, v, a) of {self.dim} values each")
+                    raise RuleError(f"{k}.target", f"= {self.configs[k].target!r} returned shape "
+                                    f"{np.shape(arr) if arr.size else 'ragged'} at t = {t:.6g}; expected (x, v, a) "
+                                    f"of {self.dim} values each")
                 if not np.all(np.isfinite(arr)):
                     raise RuleError(f"{k}.target", f"= {self.configs[k].target!r} returned a non-finite value at "
                                     f"t = {t:.6g}")

@@ -1,0 +1,118 @@
+"""Bad input and misleading output (issue "Every bad input and fault handled as promised"): each case gives a
+one-line error with its exact exit code, or says plainly what a result holds."""
+
+import math
+
+import numpy as np
+import pytest
+import xarray as xr
+from typer.testing import CliRunner
+
+import cftlab as cft
+from cftlab.cli import app
+from cftlab.errors import ConfigError, ScenarioError
+
+runner = CliRunner()
+
+
+def bad_leader(t):
+    if t > 0.05:
+        raise RuntimeError("boom")
+    return ([0.0, 0.0], [0.0, 0.0], [0.0, 0.0])
+
+
+def wrong_shape_leader(t):
+    return ([0.0, 0.0, 0.0], [0.0, 0.0], [0.0, 0.0])
+
+
+@pytest.mark.parametrize(("fn", "pattern"), [
+    ("bad_leader", r"^leaders\.0\.target = 'tests\.test_bad_input:bad_leader' raised RuntimeError at t = 0\.05"),
+    ("wrong_shape_leader", r"^leaders\.0\.target = .* returned shape"),
+])
+def test_python_leader_errors_are_one_line(fn, pattern):
+    sc = cft.load_scenario("paper", [f'leaders.0={{kind = "python", target = "tests.test_bad_input:{fn}"}}',
+                                     "simulation.t_end=0.1"])
+    with pytest.raises(ScenarioError, match=pattern) as info:
+        cft.simulate(sc, seed=0, progress=False)
+    assert "\n" not in str(info.value)
+
+
+def test_python_leader_error_through_the_cli_exits_2(tmp_path):
+    path = tmp_path / "s.toml"
+    sc = cft.load_scenario("paper", ['leaders.0={kind = "python", target = "tests.test_bad_input:bad_leader"}',
+                                     "simulation.t_end=0.1"])
+    path.write_text(sc.to_toml())
+    r = runner.invoke(app, ["--allow-python", "run", str(path), "--out", str(tmp_path / "o"), "--no-progress"])
+    assert r.exit_code == 2 and "raised RuntimeError" in r.output and "Traceback" not in r.output
+    assert not (tmp_path / "o").exists()
+
+
+def test_tiny_step_is_refused_with_a_memory_estimate():
+    sc = cft.load_scenario("paper", ["simulation.dt=1e-9", "simulation.record_every=1e-9", "simulation.t_end=1.0"])
+    with pytest.raises(ConfigError, match=r"^simulation: the records of this run need about [\d.]+ GiB .*--stream"):
+        cft.simulate(sc, seed=0, progress=False)
+
+
+def test_record_every_beyond_t_end_is_refused():
+    with pytest.raises(ScenarioError, match=r"^simulation\.record_every = 2\.0: expected <= t_end = 1\.0"):
+        cft.load_scenario("paper", ["simulation.t_end=1.0", "simulation.record_every=2.0"])
+
+
+def test_unsettled_run_says_so_and_na_metrics(tmp_path):
+    out = tmp_path / "o"
+    r = runner.invoke(app, ["run", "paper", "--t-end", "0.3", "--out", str(out), "--no-progress"],
+                      env={"COLUMNS": "200"})
+    assert r.exit_code == 0
+    assert "settled (all |e_i| within ±band until the end)" in r.output
+    line = next(ln for ln in r.output.splitlines() if "settled (all" in ln)
+    assert "no" in line
+    assert "n/a (run shorter than 5 s)" in r.output
+
+
+def test_result_file_problems_are_one_line(tmp_path):
+    res = cft.simulate("paper", seed=0, t_end=0.1, progress=False)
+    p = res.save(tmp_path / "r.nc")
+    r = runner.invoke(app, ["summary", str(tmp_path)])
+    assert r.exit_code == 2 and "is a directory" in r.output
+    ds = xr.open_dataset(p).load()
+    ds.drop_vars("tau").to_netcdf(tmp_path / "notau.nc")
+    r = runner.invoke(app, ["figures", str(tmp_path / "notau.nc"), "--no-fig11"])
+    assert r.exit_code == 2 and "variable 'tau' is missing" in r.output
+    assert not (tmp_path / "figures").exists()
+    bad = ds.copy()
+    bad.attrs["scenario_toml"] = "this is = = not toml"
+    bad.to_netcdf(tmp_path / "badtoml.nc")
+    r = runner.invoke(app, ["figures", str(tmp_path / "badtoml.nc")])
+    assert r.exit_code == 2 and "scenario_toml is not valid TOML" in r.output
+
+
+def test_figures_default_next_to_the_result_and_animate_suffix(tmp_path):
+    res = cft.simulate("paper", seed=0, t_end=0.1, progress=False)
+    p = res.save(tmp_path / "run" / "result.nc")
+    r = runner.invoke(app, ["figures", str(p), "--no-fig11"])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "run" / "figures" / "fig5.png").is_file()
+    r = runner.invoke(app, ["animate", str(p), "--out", str(tmp_path / "a.txt")])
+    assert r.exit_code == 2 and "expected a .gif or .mp4" in r.output
+    assert not (tmp_path / "a.gif").exists()
+
+
+def test_result_naming_python_code_never_runs_it(tmp_path):
+    """A crafted result whose scenario names a python leader: summary and animate never import it, and the
+    Fig. 11 companion simulation is refused."""
+    res = cft.simulate("paper", seed=0, t_end=0.1, progress=False)
+    ds = res.ds.copy()
+    sc = cft.load_scenario("paper").to_dict()
+    sc["leaders"][0] = {"kind": "python", "target": "evil_module_never_imported:f"}
+    import tomli_w
+    ds.attrs["scenario_toml"] = tomli_w.dumps(sc)
+    ds.to_netcdf(tmp_path / "crafted.nc")
+    import sys
+    for args in (["summary", str(tmp_path / "crafted.nc")],
+                 ["animate", str(tmp_path / "crafted.nc"), "--out", str(tmp_path / "a.gif"), "--frames", "3"]):
+        r = runner.invoke(app, args)
+        assert r.exit_code == 0, (args, r.output)
+    r = runner.invoke(app, ["figures", str(tmp_path / "crafted.nc"), "--out", str(tmp_path / "f")])
+    assert r.exit_code == 2 and "asks to import and run" in r.output
+    assert "evil_module_never_imported" not in sys.modules
+    assert math.isfinite(float(np.asarray(res.ds["q"]).sum()))
