@@ -152,3 +152,31 @@ def test_cli_bounds_and_errors(tmp_path):
     r = runner.invoke(app, ["sweep", "paper", "--set", "controller.bogus=1,2", "--out", str(tmp_path / "x")])
     assert r.exit_code == 2 and "controller.bogus" in r.output
     assert not (tmp_path / "x").exists()
+
+
+def test_all_failed_sweep_says_there_is_no_sweep_nc(tmp_path):
+    out = tmp_path / "f"
+    r = runner.invoke(app, ["sweep", "paper", "--samples", "2", "--seed", "0", "--batch", "2", "--no-progress",
+                            "--out", str(out), "--set", "simulation.t_end=0.5", "--set", "simulation.dt=0.01",
+                            "--set", "observer.sigma=[5000.0, 5000.0, 5000.0]"], env={"COLUMNS": "200"})
+    assert r.exit_code == 3, r.output
+    assert "no sweep.nc: no sample succeeded" in " ".join(r.output.split()) and not (out / "sweep.nc").exists()
+
+
+def test_truncated_sample_is_computed_again(short, tmp_path):
+    out = tmp_path / "t"
+    run_sweep(short, 3, 0, out, batch=1, progress=False)
+    f = out / "samples" / "000001.nc"
+    f.write_bytes(f.read_bytes()[:200])  # a file cut short by a crash
+    info = run_sweep(short, 3, 0, out, batch=1, progress=False)
+    assert info["computed"] == 1 and info["ok"] == 3
+    assert len(rows(out)) == 3
+
+
+def test_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path):
+    pytest.importorskip("dask.distributed")
+    out = tmp_path / "s"
+    r = runner.invoke(app, ["sweep", "paper", "--samples", "2", "--seed", "0", "--no-progress", "--out", str(out),
+                            "--scheduler", "tcp://127.0.0.1:1"])
+    assert r.exit_code == 2 and "--scheduler = 'tcp://127.0.0.1:1': cannot connect" in r.output, r.output
+    assert not out.exists()

@@ -508,7 +508,11 @@ def sweep(scenario: ScenarioArg,
     _console().print(f"sweep: {info['done']}/{info['total']} samples ({info['failed']} failed), "
                      f"{info['computed']} computed now, {info['skipped']} already done, "
                      f"{info['wall_s']:.1f} s" + (f", {rate:.1f} samples/min" if rate else "")
-                     + f"; wrote {out / 'metrics.csv'} and {out / 'sweep.nc'}")
+                     + f"; wrote {out / 'metrics.csv'}"
+                     + (f" and {out / 'sweep.nc'}" if (out / "sweep.nc").exists() else
+                        " (no sweep.nc: no sample succeeded; the errors are in metrics.csv)"))
+    if info["ok"] == 0 and info["total"] > 0:
+        raise typer.Exit(3)
 
 
 @app.command()

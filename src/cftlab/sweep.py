@@ -169,6 +169,17 @@ def _sample_path(out: Path, idx: int, failed: bool = False) -> Path:
     return out / "samples" / (f"{idx:06d}.failed.json" if failed else f"{idx:06d}.nc")
 
 
+def _readable(path: Path) -> bool:
+    """True when ``path`` opens as a NetCDF file with a time axis (not truncated or damaged)."""
+    try:
+        import netCDF4
+
+        with netCDF4.Dataset(path) as nc:
+            return "time" in nc.dimensions
+    except Exception:
+        return False
+
+
 def _done(out: Path, idx: int) -> bool:
     return _sample_path(out, idx).exists() or _sample_path(out, idx, True).exists()
 
@@ -211,9 +222,23 @@ def run_sweep(scenario: Any, samples: int, seed: int, out: str | os.PathLike[str
     for p in plan.points:
         sc.with_overrides(p) if p else sc
     out = Path(out)
+    client = None
+    if scheduler:  # connect before anything is written: an unreachable scheduler leaves nothing behind
+        try:
+            from dask.distributed import Client
+        except ImportError as exc:  # pragma: no cover - depends on the extra
+            raise ConfigError("--scheduler needs Dask: pip install 'cftlab[dask]'") from exc
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError) as exc:
+            raise ConfigError(f"--scheduler = {scheduler!r}: cannot connect ({type(exc).__name__}: "
+                              f"{str(exc).splitlines()[0] if str(exc) else 'no answer'})") from None
     (out / "samples").mkdir(parents=True, exist_ok=True)
     for stale in (out / "samples").glob(".tmp-*"):  # left by a process killed while writing
         stale.unlink(missing_ok=True)
+    for f in (out / "samples").glob("*.nc"):  # a damaged sample file is computed again
+        if not _readable(f):
+            f.unlink(missing_ok=True)
     man_path = out / "sweep.json"
     man = plan.manifest()
     if man_path.exists():
@@ -251,12 +276,10 @@ def run_sweep(scenario: Any, samples: int, seed: int, out: str | os.PathLike[str
     allow = bool(getattr(scenario, "_allow_python", False))
     args = [(plan.scenario_toml, points[p], [plan.seeds[i % samples] for i in ix], ix, allow) for p, ix in todo]
     try:
-        if scheduler:
-            try:
-                from dask.distributed import Client, as_completed
-            except ImportError as exc:  # pragma: no cover - depends on the extra
-                raise ConfigError("--scheduler needs Dask: pip install 'cftlab[dask]'") from exc
-            with Client(scheduler, timeout="30s") as client:
+        if client is not None:
+            from dask.distributed import as_completed
+
+            with client:
                 futs = [client.submit(_run_chunk, *a, pure=False) for a in args]
                 for fut in as_completed(futs):
                     handle(fut.result())
