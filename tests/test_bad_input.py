@@ -116,3 +116,8 @@ def test_result_naming_python_code_never_runs_it(tmp_path):
     assert r.exit_code == 2 and "asks to import and run" in r.output
     assert "evil_module_never_imported" not in sys.modules
     assert math.isfinite(float(np.asarray(res.ds["q"]).sum()))
+
+
+def test_run_given_a_directory_says_so(tmp_path):
+    r = runner.invoke(app, ["run", str(tmp_path), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2 and "is a directory; expected a .toml file" in r.output

@@ -143,6 +143,8 @@ def load_scenario(name_or_path: str | Path, overrides: list[str] | dict[str, Any
 
 def _read(name_or_path: str | Path) -> tuple[str, str]:
     p = Path(name_or_path)
+    if p.is_dir():
+        raise ScenarioError("", f"scenario {str(p)!r} is a directory; expected a .toml file or a packaged name")
     if p.suffix == ".toml" or p.exists() or "/" in str(name_or_path):
         if not p.is_file():
             raise ScenarioError("", f"scenario file {str(p)!r} does not exist")
