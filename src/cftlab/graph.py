@@ -241,12 +241,12 @@ class Topology:
         intra = nz & (cs == cd)
         A_in = sp.csr_matrix((np.ones(int(intra.sum())), (self.src[intra], self.dst[intra])),
                              shape=(self.n, self.n))  # row j -> columns i (out-neighbours)
+        seen = np.zeros(self.n, dtype=bool)  # allocated once: the whole check stays linear in robots and edges
         for k, members in enumerate(self.clusters):
             roots = [i for i in members if self.pinning[i] > 0]
             if not roots:
                 raise TopologyError(
                     f"Assumption 1 violated: no robot of cluster {clab(k)} is pinned to its leader (all b_i = 0)")
-            seen = np.zeros(self.n, dtype=bool)
             seen[roots] = True
             frontier = np.asarray(roots)
             while frontier.size:
@@ -270,13 +270,24 @@ class Topology:
                 raise TopologyError(
                     f"Assumption 2 violated: robot {lab(i)} (cluster {clab(cof[i])}) has "
                     f"sum_(j in cluster {clab(m)}) l_ij = {sums[bad[0]]:.6g}, expected 0")
-        # L + B non-singular, block by block (block-triangular in the cluster order, spec §2.2)
+        # L + B non-singular, block by block (block-triangular in the cluster order, spec §2.2). The rows and
+        # columns are permuted into cluster order once, so every diagonal block is a contiguous slice.
         M = (self.laplacian_sparse() + sp.diags(self.pinning)).tocsr()
+        perm = np.concatenate([np.asarray(m, dtype=np.int64) for m in self.clusters])
+        Mp = M[perm][:, perm].tocsr()
+        starts = np.concatenate([[0], np.cumsum([len(m) for m in self.clusters])])
+        small = self.n <= 2000
         eig_min = np.inf
         all_eigs: list[NDArray[np.complex128]] = []
         for k, members in enumerate(self.clusters):
             idx = np.asarray(members)
-            blk = M[idx][:, idx]
+            blk = Mp[starts[k]:starts[k + 1], starts[k]:starts[k + 1]]
+            off = blk - sp.diags(blk.diagonal())
+            if not small and (off.data <= 0).all():
+                # non-negative intra-cluster weights: with every robot reachable from a pinned one (checked
+                # above), L_k + B_k is a non-singular M-matrix; no factorisation needed
+                eig_min = min(eig_min, float(blk.diagonal().min()))
+                continue
             if idx.size <= 2000:
                 dense = blk.toarray()
                 smin = np.linalg.svd(dense, compute_uv=False).min()
