@@ -121,3 +121,49 @@ def test_result_naming_python_code_never_runs_it(tmp_path):
 def test_run_given_a_directory_says_so(tmp_path):
     r = runner.invoke(app, ["run", str(tmp_path), "--out", str(tmp_path / "o")])
     assert r.exit_code == 2 and "is a directory; expected a .toml file" in r.output
+
+
+def test_help_shows_every_generate_key_at_80_columns():
+    r = runner.invoke(app, ["run", "--help"], env={"COLUMNS": "80"}, terminal_width=80)
+    text = " ".join(r.output.split())
+    for key in ("n_clusters", "robots_per_cluster", "seed", "t_end", "spread", "pairs_per_cluster"):
+        assert key in text, key
+    assert "…" not in r.output.split("--generate")[1].split("--backend")[0]
+
+
+def test_generate_accepts_spaces():
+    from cftlab.scenarios import parse_generate
+
+    assert parse_generate("n_clusters=2, robots_per_cluster=3") == {"n_clusters": 2, "robots_per_cluster": 3}
+
+
+def test_switching_a_leader_kind_explains_how():
+    with pytest.raises(ScenarioError, match=r"to switch a leader's kind, set its whole table"):
+        cft.load_scenario("paper", ['leaders.0.kind="sinusoid"'])
+    sc = cft.load_scenario("paper", ['leaders.0={kind = "sinusoid", amplitude = [1.0], omega = [0.5]}'])
+    assert sc.leaders[0].kind == "sinusoid"
+
+
+def test_edge_indices_stay_integers_and_fractional_ones_are_refused():
+    import tomllib
+
+    d = tomllib.loads(cft.load_scenario("paper").to_toml())
+    assert all(isinstance(e[0], int) and isinstance(e[1], int) for e in d["graph"]["edges"])
+    with pytest.raises(ScenarioError, match=r"^graph\.edges\.0 = \[1\.5, 2, 1\.0\]: robot indices must be whole"):
+        cft.load_scenario("paper", ["graph.edges.0=[1.5, 2, 1.0]"])
+
+
+def test_sweep_grid_values_stay_numbers(tmp_path):
+    from cftlab.sweep import run_sweep
+
+    sc = cft.load_scenario("paper", ["simulation.t_end=0.05"])
+    run_sweep(sc, 1, 0, tmp_path / "s", grid=[("controller.beta", [40.0, 50.0])], batch=1, progress=False)
+    with xr.open_dataset(tmp_path / "s" / "sweep.nc") as ds:
+        assert np.issubdtype(ds["grid:controller.beta"].dtype, np.number)
+        assert sorted(ds["grid:controller.beta"].values.tolist()) == [40.0, 50.0]
+    import json
+    import tomllib
+
+    man = json.loads((tmp_path / "s" / "sweep.json").read_text())
+    edges = tomllib.loads(man["scenario_toml"])["graph"]["edges"]
+    assert all(isinstance(e[0], int) and isinstance(e[1], int) for e in edges)

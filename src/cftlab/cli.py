@@ -15,6 +15,8 @@ import typer
 app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode="rich",
                   help="cftlab: simulate and verify cluster formation tracking of networked robot manipulators.")
 
+GENERATE_HELP = ("Use a generated network instead, e.g. 'n_clusters=10, robots_per_cluster=100' (keys: n_clusters, "
+                 "robots_per_cluster, seed, t_end, spread, pairs_per_cluster).")
 ScenarioArg = Annotated[str, typer.Argument(help="Packaged scenario name (e.g. 'paper') or path to a .toml file.")]
 SetOpt = Annotated[list[str] | None, typer.Option("--set", help="Override a scenario key: key.path=value "
                                                   "(repeatable; list items by 0-based index).")]
@@ -195,8 +197,7 @@ def run(scenario: ScenarioArg = "paper",
         t_end: Annotated[float | None, typer.Option("--t-end", help="Horizon (s).")] = None,
         set_: SetOpt = None,
         figures: Annotated[bool, typer.Option("--figures", help="Also write Figs. 5-11 to DIR/figures.")] = False,
-        generate: Annotated[str | None, typer.Option(help="Generate the network instead: n_clusters=K,"
-                                                     "robots_per_cluster=n[,seed=s,t_end=T].")] = None,
+        generate: Annotated[str | None, typer.Option(help=GENERATE_HELP)] = None,
         backend: Annotated[str | None, typer.Option(help="auto or numba (the compiled engine).")] = None,
         stream: Annotated[bool, typer.Option("--stream", help="Write the result chunk by chunk while running "
                                              "(bounded memory) to DIR/result.partial.nc, renamed to DIR/result.nc "
@@ -362,8 +363,7 @@ def compare_cmd(scenario: ScenarioArg = "paper",
 
 @app.command()
 def check(scenario: ScenarioArg = "paper", set_: SetOpt = None,
-          generate: Annotated[str | None, typer.Option(help="Check a generated network: n_clusters=K,"
-                                                       "robots_per_cluster=n[,seed=s].")] = None) -> None:
+          generate: Annotated[str | None, typer.Option(help=GENERATE_HELP)] = None) -> None:
     """Validate a scenario and the graph assumptions (1-2) without simulating."""
     from rich.table import Table
 

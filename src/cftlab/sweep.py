@@ -358,7 +358,9 @@ def _write_tables(out: Path, plan: SweepPlan) -> None:
             ds = ds.expand_dims(sample=[idx])
             ds["seed"] = ("sample", [plan.seeds[k]])
             for key in keys:
-                ds[f"grid:{key}"] = ("sample", [json.dumps(points[p][key])])
+                v = points[p][key]
+                num = isinstance(v, int | float) and not isinstance(v, bool)
+                ds[f"grid:{key}"] = ("sample", [v if num else json.dumps(v)])  # numbers stay numbers
             dsets.append(ds)
         elif fp.exists():
             rows.append({**base, "status": "failed", "error": json.loads(fp.read_text())["error"]})

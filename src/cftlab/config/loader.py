@@ -109,7 +109,11 @@ def _first_error(exc: ValidationError, source: str) -> ScenarioError:
     elif key.endswith("rbf.width"):
         msg = "expected a number > 0 or 'haykin'"
     shown = "" if e["type"] == "missing" else f"= {_short(e.get('input'))}: "
-    return ScenarioError(key or "<root>", f"{shown}{msg}{more} (in {source})")
+    hint = ""
+    if key.startswith("leaders.") and e["type"] in ("missing", "extra_forbidden"):
+        hint = ("; to switch a leader's kind, set its whole table, e.g. --set 'leaders.0={kind = \"sinusoid\", "
+                "amplitude = [1.0], omega = [0.5]}'")
+    return ScenarioError(key or "<root>", f"{shown}{msg}{more}{hint} (in {source})")
 
 
 def _short(v: Any) -> str:

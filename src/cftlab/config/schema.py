@@ -54,12 +54,28 @@ class SimulationCfg(Config):
         return v
 
 
+Num = int | Annotated[float, Field(allow_inf_nan=False)]
+
+
 class GraphCfg(Config):
     index_base: Literal[0, 1] = 1
     n_robots: Annotated[int, Field(gt=0)]
     clusters: list[list[int]]
-    edges: list[Annotated[list[float], Field(min_length=3, max_length=3)]]
-    pinning: list[Annotated[list[float], Field(min_length=2, max_length=2)]]
+    edges: list[Annotated[list[Num], Field(min_length=3, max_length=3)]]     # [j, i, a_ij]
+    pinning: list[Annotated[list[Num], Field(min_length=2, max_length=2)]]   # [i, b_i]
+
+    @field_validator("edges", "pinning")
+    @classmethod
+    def _indices(cls, rows: list[list[int | float]], info: ValidationInfo) -> list[list[int | float]]:
+        """Robot indices are integers (written back as integers); weights stay as given."""
+        n_idx = 2 if info.field_name == "edges" else 1
+        out = []
+        for k, row in enumerate(rows):
+            idx = row[:n_idx]
+            if any(float(v) != int(v) for v in idx):
+                raise RuleError(f"{k}", f"= {row}: robot indices must be whole numbers")
+            out.append([*(int(v) for v in idx), *row[n_idx:]])
+        return out
 
 
 class FormationCfg(Config):
