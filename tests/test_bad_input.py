@@ -167,3 +167,11 @@ def test_sweep_grid_values_stay_numbers(tmp_path):
     man = json.loads((tmp_path / "s" / "sweep.json").read_text())
     edges = tomllib.loads(man["scenario_toml"])["graph"]["edges"]
     assert all(isinstance(e[0], int) and isinstance(e[1], int) for e in edges)
+
+
+def test_large_generate_says_so_at_once_and_summarises_bounds():
+    r = runner.invoke(app, ["check", "paper", "--generate", "n_clusters=100, robots_per_cluster=100"],
+                      env={"COLUMNS": "200"})
+    assert r.exit_code == 0, r.output
+    assert r.output.splitlines()[0].startswith("generating a network of 10,000 robots in 100 clusters")
+    assert "100 leaders, from 0.375 to 0.375" in r.output

@@ -116,9 +116,9 @@ def test_cli_run_writes_outputs(tmp_path):
 def test_cli_errors_exit_nonzero_and_write_nothing(tmp_path, args):
     out = tmp_path / "out"
     r = runner.invoke(app, [*args, "--out", str(out)] if args[0] == "run" else args)
-    assert r.exit_code != 0
+    assert r.exit_code == (3 if "observer.sigma=[5000.0, 5000.0, 5000.0]" in args else 2), r.output
     assert "error:" in r.output
-    assert not out.exists() or not any(out.iterdir())
+    assert not out.exists()  # no directory is left behind
 
 
 def test_cli_check_bad_scenario():

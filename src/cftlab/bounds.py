@@ -1,10 +1,10 @@
-r"""Settling-time bounds of fixed-time stability (spec §3, §7, §8).
+r"""Settling-time bounds of fixed-time stability (docs/model.md §3, §7, §8).
 
 All bounds are for a Lyapunov function with :math:`\dot V\le-\sigma V^{p}-\eta V^{q}`, :math:`p>1>q>0`
 (Lemma 1 of the paper, after Zuo et al. 2018 / Polyakov 2012):
 
 * ``"classical"`` (split at V = 1, [L]): :math:`T\le\frac{1}{\sigma(p-1)}+\frac{1}{\eta(1-q)}`.
-* ``"theta"`` (the paper's less conservative variant for :math:`\theta=\frac{p-1}{1-q}\le1`, [R] spec §3):
+* ``"theta"`` (the paper's less conservative variant for :math:`\theta=\frac{p-1}{1-q}\le1`, [R] docs/model.md §3):
   :math:`T\le\frac{1}{\sigma(p-1)}+\frac{\arctan\sqrt{\sigma/\eta}}{(1-q)\sqrt{\sigma\eta}}`.
 * ``"exact"`` (least upper bound, Aldana-López et al. 2019, [L]):
   :math:`T^*=\int_0^\infty\frac{dV}{\sigma V^p+\eta V^q}=\frac{1}{\eta}\big(\frac{\eta}{\sigma}\big)^{\mu}
@@ -12,7 +12,7 @@ All bounds are for a Lyapunov function with :math:`\dot V\le-\sigma V^{p}-\eta V
 
 The paper's numbers: :math:`T_e=0.38` s (eq. (15)), :math:`T_l=9.36` s (eq. (26)), :math:`T_f=9.74` s. The
 value 9.36 s is reproduced only by keeping the :math:`\eta` (low-power) term of each phase of the local
-layer (spec §8.1) — the ``"paper"`` convention below; the ``"classical"`` convention adds both terms of
+layer (docs/model.md §8.1) — the ``"paper"`` convention below; the ``"classical"`` convention adds both terms of
 each phase and gives 11.56 s.
 """
 
@@ -47,7 +47,7 @@ def theta(p: float, q: float) -> float:
 
 
 def settling_time(sigma: float, eta: float, p: float, q: float, method: Method = "classical") -> float:
-    r"""Upper bound of the settling time for :math:`\dot V\le-\sigma V^p-\eta V^q` (spec §3).
+    r"""Upper bound of the settling time for :math:`\dot V\le-\sigma V^p-\eta V^q` (docs/model.md §3).
 
     Parameters
     ----------
@@ -58,7 +58,7 @@ def settling_time(sigma: float, eta: float, p: float, q: float, method: Method =
     method : {"classical", "theta", "exact"}
         ``"classical"``: :math:`1/(\sigma(p-1))+1/(\eta(1-q))` (Lemma 1, [L]).
         ``"theta"``: :math:`1/(\sigma(p-1))+\arctan(\sqrt{\sigma/\eta})/((1-q)\sqrt{\sigma\eta})`, valid
-        only for :math:`\theta=(p-1)/(1-q)\le1` (spec §3, [R]); raises otherwise.
+        only for :math:`\theta=(p-1)/(1-q)\le1` (docs/model.md §3, [R]); raises otherwise.
         ``"exact"``: the least upper bound :math:`\int_0^\infty dV/(\sigma V^p+\eta V^q)` in closed form
         (Aldana-López et al. 2019).
 
@@ -124,7 +124,7 @@ def observer_time(scenario: Any, method: Method = "classical") -> float:
 
 
 def local_phases(scenario: Any) -> tuple[Phase, Phase]:
-    r"""Reaching (eq. (24)-(25)) and sliding (spec §6.2) phases of the local layer.
+    r"""Reaching (eq. (24)-(25)) and sliding (docs/model.md §6.2) phases of the local layer.
 
     Reaching: :math:`\dot V\le-\sigma_4 2^{\frac{m_3+n_3}{2n_3}}V^{\frac{m_3+n_3}{2n_3}}
     -\eta_4 2^{\frac{m_4+n_4}{2n_4}}V^{\frac{m_4+n_4}{2n_4}}` (paper, scalar-type); sliding:
@@ -136,12 +136,12 @@ def local_phases(scenario: Any) -> tuple[Phase, Phase]:
     reach = Phase("reaching", c.sigma4 * 2**p_r, c.eta4 * 2**q_r, p_r, q_r,
                   "eq. (24)-(25): 2n3/(sigma4 2^((m3+n3)/(2n3)) (m3-n3)) + 2n4/(eta4 2^((m4+n4)/(2n4)) (n4-m4))")
     slide = Phase("sliding", c.sigma0, c.eta0, c.m3 / c.n3, c.m4 / c.n4,
-                  "spec §6.2: n3/(sigma0 (m3-n3)) + n4/(eta0 (n4-m4))")
+                  "docs/model.md §6.2: n3/(sigma0 (m3-n3)) + n4/(eta0 (n4-m4))")
     return reach, slide
 
 
 def local_time(scenario: Any, convention: Literal["paper", "classical"] = "paper") -> float:
-    r"""Settling-time bound :math:`\mathscr T_l` of the local layer (eq. (26), spec §8.1).
+    r"""Settling-time bound :math:`\mathscr T_l` of the local layer (eq. (26), docs/model.md §8.1).
 
     ``"paper"``: only the :math:`\eta` (low-power, larger) term of each phase,
     :math:`\frac{n_4}{\eta_0(n_4-m_4)}+\frac{2n_4}{\eta_4 2^{(m_4+n_4)/(2n_4)}(n_4-m_4)}` = 9.3603 s, the one

@@ -47,7 +47,11 @@ def _load_or_generate(scenario: str, overrides: list[str] | None, generate: str 
     from .scenarios import generate as gen
     from .scenarios import parse_generate
 
-    sc = gen(**parse_generate(generate))
+    kw = parse_generate(generate)
+    n = kw["n_clusters"] * kw["robots_per_cluster"]
+    if n >= 10_000:  # say at once what is happening: generating and validating 10^6 robots takes tens of seconds
+        _console(stderr=True).print(f"generating a network of {n:,} robots in {kw['n_clusters']:,} clusters ...")
+    sc = gen(**kw)
     return sc.with_overrides(overrides) if overrides else sc
 
 
@@ -394,10 +398,13 @@ def check(scenario: ScenarioArg = "paper", set_: SetOpt = None,
         evs = "(large graph: not listed)"
     t.add_row("eig(L + B)", f"min Re = {rep.eig_min_real:.4g}; {{{evs}}}")
     t.add_row("controller: m4 < n4 < 2 m4", f"ok ({c.m4} < {c.n4} < {2 * c.m4})")
-    t.add_row("controller: m3/n3 >= 1 + m4/n4 (spec §11.2)", f"ok ({c.m3 / c.n3:.4g} >= {1 + c.m4 / c.n4:.4g})")
+    t.add_row("controller: m3/n3 >= 1 + m4/n4 (docs/model.md §11.2)",
+              f"ok ({c.m3 / c.n3:.4g} >= {1 + c.m4 / c.n4:.4g})")
     t.add_row("observer: m1/n1 > 1 > m2/n2", f"ok ({o.m1 / o.n1:g} > 1 > {o.m2 / o.n2:g})")
     bounds = model.leaders.acceleration_bounds(sc.simulation.t_end)
-    t.add_row("Assumption 3: leader acceleration bounds", ", ".join(f"{b:.4g}" for b in bounds))
+    shown = ", ".join(f"{b:.4g}" for b in bounds) if len(bounds) <= 10 else \
+        f"{len(bounds)} leaders, from {bounds.min():.4g} to {bounds.max():.4g}"
+    t.add_row("Assumption 3: leader acceleration bounds", shown)
     t.add_row("integration", f"{sc.simulation.integrator}, dt = {sc.simulation.dt:g} s, "
               f"t_end = {sc.simulation.t_end:g} s, record every {sc.simulation.record_every:g} s")
     _console().print(t)
@@ -425,7 +432,7 @@ def summary(result: Annotated[Path, typer.Argument(help="A result.nc written by 
 
 @app.command()
 def bounds(scenario: ScenarioArg, set_: SetOpt = None) -> None:
-    """Settling-time bounds T_e, T_l, T_f (spec §3, §7, §8) under every convention, with their conditions."""
+    """Settling-time bounds T_e, T_l, T_f (docs/model.md §3, §7, §8) under every convention, with their conditions."""
     from rich.table import Table
 
     from . import bounds as B
@@ -469,7 +476,7 @@ def bounds(scenario: ScenarioArg, set_: SetOpt = None) -> None:
         ("sigma_min, eta_min > 0", "observer (9)", min(o.sigma) > 0 and min(o.eta) > 0),
         ("theta_1 <= 1", "theta-variant of T_e", obs.theta <= 1),
         ("m3 > n3, m4 < n4 < 2 m4 (odd)", "local layer, NTSM", c.m3 > c.n3 and c.m4 < c.n4 < 2 * c.m4),
-        ("m3/n3 >= 1 + m4/n4", "Gamma_i non-singular (spec §11.2)", c.m3 * c.n4 >= c.n3 * (c.n4 + c.m4)),
+        ("m3/n3 >= 1 + m4/n4", "Gamma_i non-singular (docs/model.md §11.2)", c.m3 * c.n4 >= c.n3 * (c.n4 + c.m4)),
         ("theta_2 <= 1", "eq. (27) variant of T_l", reach.theta <= 1),
         ("beta_i >= |K~^T phi|_inf + varpi~_i", "eq. (16)", "not checkable (unknown K~, varpi~)"),
     ]

@@ -1,8 +1,8 @@
-"""Directed, signed, clustered communication graph (spec §2).
+"""Directed, signed, clustered communication graph (docs/model.md §2).
 
 Convention (written into every saved result): ``a_ij`` is the weight of the information flow
 ``j -> i`` ("robot i receives from robot j"); the Laplacian is ``l_ij = -a_ij`` (i != j) and
-``l_ii = sum_j a_ij`` over *all* in-neighbours, inter-cluster ones included (spec §2.1).
+``l_ii = sum_j a_ij`` over *all* in-neighbours, inter-cluster ones included (docs/model.md §2).
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ class TopologyReport:
     cluster_order : list of int
         A topological order of the cluster DAG (Assumption 1).
     eig_min_real : float
-        Smallest real part of the eigenvalues of L + B (spec §2.2).
+        Smallest real part of the eigenvalues of L + B (docs/model.md §2).
     eigenvalues : ndarray or None
         All eigenvalues of L + B for graphs with at most 2,000 robots, else None.
     """
@@ -51,7 +51,7 @@ class TopologyReport:
 
 
 class Topology:
-    """Signed directed graph with a cluster partition and leader pinning (spec §2.1).
+    """Signed directed graph with a cluster partition and leader pinning (docs/model.md §2).
 
     Build with :meth:`from_edges`. Robot indices are 0-based in Python; ``index_base`` only
     changes how robots and clusters are *named* in messages and drawings (the paper counts from 1).
@@ -181,12 +181,12 @@ class Topology:
         return np.bincount(self.dst, weights=self.weight, minlength=self.n).astype(float)
 
     def laplacian_sparse(self) -> sp.csr_matrix:
-        """Sparse Laplacian of spec §2.1 (CSR, no dense N x N anywhere)."""
+        """Sparse Laplacian of docs/model.md §2 (CSR, no dense N x N anywhere)."""
         return (sp.diags(self.in_degree()) - self.adjacency_sparse()).tocsr()
 
     @property
     def laplacian(self) -> NDArray[np.float64]:
-        """Dense Laplacian ``L`` of spec §2.1 (for inspection; the simulator uses the sparse one)."""
+        """Dense Laplacian ``L`` of docs/model.md §2 (for inspection; the simulator uses the sparse one)."""
         return self.laplacian_sparse().toarray()
 
     @property
@@ -196,7 +196,7 @@ class Topology:
 
     # ------------------------------------------------------------------ checks
     def check(self) -> TopologyReport:
-        """Verify the structural conditions of spec §2.1 and raise :class:`TopologyError` on the first failure.
+        """Verify the structural conditions of docs/model.md §2 and raise :class:`TopologyError` on the first failure.
 
         In order: every robot in exactly one cluster, no empty cluster, no self-loop, the cluster
         graph is acyclic (Assumption 1, the clusters on a cycle are named), every robot reachable
@@ -270,7 +270,7 @@ class Topology:
                 raise TopologyError(
                     f"Assumption 2 violated: robot {lab(i)} (cluster {clab(cof[i])}) has "
                     f"sum_(j in cluster {clab(m)}) l_ij = {sums[bad[0]]:.6g}, expected 0")
-        # L + B non-singular, block by block (block-triangular in the cluster order, spec §2.2). The rows and
+        # L + B non-singular, block by block (block-triangular in the cluster order, docs/model.md §2). The rows and
         # columns are permuted into cluster order once, so every diagonal block is a contiguous slice.
         M = (self.laplacian_sparse() + sp.diags(self.pinning)).tocsr()
         perm = np.concatenate([np.asarray(m, dtype=np.int64) for m in self.clusters])
