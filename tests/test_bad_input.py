@@ -175,3 +175,29 @@ def test_large_generate_says_so_at_once_and_summarises_bounds():
     assert r.exit_code == 0, r.output
     assert r.output.splitlines()[0].startswith("generating a network of 10,000 robots in 100 clusters")
     assert "100 leaders, from 0.375 to 0.375" in r.output
+
+
+def test_public_entry_points_validate_shapes():
+    """The compiled kernel does not check bounds, so every public entry point checks shapes (no silent wrong
+    numbers when, e.g., d = N)."""
+    model = cft.load_scenario("paper").build()
+    n = model.layout.size
+    with pytest.raises(ValueError, match=r"x must have shape \(n,\) or \(B, n\) with n = 310"):
+        model.rhs(0.0, np.zeros(n - 1))
+    with pytest.raises(ValueError, match="q0 must have shape"):
+        model.initial_state(np.zeros((2, 10)), np.zeros((10, 2)))
+    with pytest.raises(ValueError, match="same shape"):
+        model.plant.inertia(np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="same shape"):
+        model.plant.coriolis(np.zeros((10, 2)), np.zeros((1, 2)))
+    with pytest.raises(ValueError, match="C-contiguous float64"):
+        model.run(np.zeros((1, n), dtype=np.float32), 0, 1, 5e-4, 1, False)
+
+
+def test_result_without_scenario_toml(tmp_path):
+    res = cft.simulate("paper", seed=0, t_end=0.1, progress=False)
+    ds = res.ds.copy()
+    del ds.attrs["scenario_toml"]
+    ds.to_netcdf(tmp_path / "noscen.nc")
+    r = runner.invoke(app, ["figures", str(tmp_path / "noscen.nc"), "--out", str(tmp_path / "f")])
+    assert r.exit_code == 2 and "scenario_toml is missing or empty" in r.output

@@ -405,8 +405,15 @@ class System:
                 self.nominal.params())
 
     # ------------------------------------------------------------------ evaluation
+    def _check_state(self, X: Arr, what: str) -> None:
+        """The compiled kernel does not check bounds: refuse a state of the wrong shape here."""
+        if X.ndim != 2 or X.shape[1] != self.layout.size:
+            raise ValueError(f"{what}: x must have shape (n,) or (B, n) with n = {self.layout.size} (layout of "
+                             f"{self.n_robots} robots, d = {self.dof}), got {np.shape(X)}")
+
     def _eval(self, t: float, x: Arr, want: bool) -> tuple[Arr, Arr]:
         X = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=float)))
+        self._check_state(X, "System.rhs")
         if self.leaders.has_table:
             self.leaders.tabulate(max(float(t), 1e-3), 1e-3)
         DX = np.empty_like(X)
@@ -465,6 +472,9 @@ class System:
         (n_rec, B, N, n_signals, d) in float32, leader states (n_rec, K, 3, d), and per sample the step at which
         the state stopped being finite (-1: never).
         """
+        self._check_state(X, "System.run")
+        if X.dtype != np.float64 or not X.flags.c_contiguous:
+            raise ValueError("System.run: X must be a C-contiguous float64 array (it is advanced in place)")
         B = X.shape[0]
         mode = mode or self.choose_mode(B)
         if mode not in ("serial", "samples", "robots"):
@@ -557,6 +567,12 @@ class System:
         """Flat state with the given joint state; observers (unless ``xi0`` is given) and the controller
         state start at 0 (docs/model.md §9)."""
         q0 = np.asarray(q0, dtype=float)
+        N, d = self.n_robots, self.dof
+        for name, v in (("q0", q0), ("qd0", np.asarray(qd0, dtype=float))):
+            if v.shape[-2:] != (N, d):
+                raise ValueError(f"System.initial_state: {name} must have shape (..., {N}, {d}), got {v.shape}")
+        if xi0 is not None and np.shape(xi0)[-3:] != (N, 3, d):
+            raise ValueError(f"System.initial_state: xi0 must have shape (..., {N}, 3, {d}), got {np.shape(xi0)}")
         parts = {"q": q0, "qd": np.asarray(qd0, dtype=float)}
         if xi0 is not None:
             parts["xi"] = np.asarray(xi0, dtype=float)

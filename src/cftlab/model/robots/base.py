@@ -51,10 +51,10 @@ class Robot(Part):
 
         q = np.asarray(q, dtype=float)
         qd = np.zeros_like(q) if qd is None else np.asarray(qd, dtype=float)
-        q, qd = np.broadcast_arrays(q, qd)
         N, d = self.n_robots, self.dof
-        if q.shape[-2:] != (N, d):
-            raise ValueError(f"{type(self).__name__}: q must have shape (..., {N}, {d}), got {q.shape}")
+        if q.shape[-2:] != (N, d) or qd.shape != q.shape:
+            raise ValueError(f"{type(self).__name__}: q and qd must have the same shape (..., {N}, {d}), got "
+                             f"{q.shape} and {qd.shape}")
         lead = q.shape[:-2]
         Q = np.ascontiguousarray(q.reshape(-1, N, d))
         QD = np.ascontiguousarray(qd.reshape(-1, N, d))
