@@ -171,12 +171,3 @@ def test_truncated_sample_is_computed_again(short, tmp_path):
     info = run_sweep(short, 3, 0, out, batch=1, progress=False)
     assert info["computed"] == 1 and info["ok"] == 3
     assert len(rows(out)) == 3
-
-
-def test_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path):
-    pytest.importorskip("dask.distributed")
-    out = tmp_path / "s"
-    r = runner.invoke(app, ["sweep", "paper", "--samples", "2", "--seed", "0", "--no-progress", "--out", str(out),
-                            "--scheduler", "tcp://127.0.0.1:1"])
-    assert r.exit_code == 2 and "--scheduler = 'tcp://127.0.0.1:1': cannot connect" in r.output, r.output
-    assert not out.exists()

@@ -229,7 +229,7 @@ def run_sweep(scenario: Any, samples: int, seed: int, out: str | os.PathLike[str
         except ImportError as exc:  # pragma: no cover - depends on the extra
             raise ConfigError("--scheduler needs Dask: pip install 'cftlab[dask]'") from exc
         try:
-            client = Client(scheduler, timeout="10s")
+            client = Client(scheduler, timeout="5s")
         except (OSError, TimeoutError) as exc:
             raise ConfigError(f"--scheduler = {scheduler!r}: cannot connect ({type(exc).__name__}: "
                               f"{str(exc).splitlines()[0] if str(exc) else 'no answer'})") from None
