@@ -118,3 +118,44 @@ def test_default_directory_is_named_after_the_file(tmp_path, monkeypatch):
     path.write_text(cft.load_scenario("paper").to_toml())
     assert runner.invoke(app, ["run", str(path), *SHORT]).exit_code == 0
     assert (tmp_path / "runs" / "mine-seed0" / "result.nc").is_file()
+
+
+def test_streamed_rerun_killed_keeps_the_complete_run(tmp_path):
+    """SIGKILL during a streamed re-run into a directory with a complete run: the complete result and its
+    summary stay as they were; only result.partial.nc is new."""
+    import signal
+    import subprocess
+    import sys
+
+    out = tmp_path / "o"
+    assert runner.invoke(app, ["run", "paper", "--out", str(out), *SHORT]).exit_code == 0
+    before = (out / "summary.json").read_text(), (out / "result.nc").read_bytes()
+    proc = subprocess.Popen([sys.executable, "-m", "cftlab.cli", "run", "paper", "--out", str(out), "--force",
+                             "--stream", "--t-end", "15", "--no-progress"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    while time.time() < deadline and not (out / "result.partial.nc").exists():
+        time.sleep(0.05)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert (out / "result.partial.nc").exists()
+    assert ((out / "summary.json").read_text(), (out / "result.nc").read_bytes()) == before
+
+
+def test_check_of_a_large_network_needs_no_dense_factorisation(monkeypatch):
+    """Linear in robots and edges: for more than 2,000 robots with non-negative intra-cluster weights the
+    blocks of L + B are M-matrices by Assumption 1, so no SVD, eigenvalue or LU factorisation runs."""
+    from cftlab.scenarios import generate
+
+    topo = generate(3, 1000, seed=0).topology()
+
+    def boom(*a, **k):
+        raise AssertionError("dense or sparse factorisation called")
+
+    monkeypatch.setattr(np.linalg, "svd", boom)
+    monkeypatch.setattr(np.linalg, "eigvals", boom)
+    import scipy.sparse.linalg as spla
+    monkeypatch.setattr(spla, "splu", boom)
+    rep = topo.check()
+    assert rep.n_robots == 3000 and rep.eig_min_real > 0
