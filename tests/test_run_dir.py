@@ -136,7 +136,7 @@ def test_streamed_rerun_killed_keeps_the_complete_run(tmp_path):
     deadline = time.time() + 60
     while time.time() < deadline and not (out / "result.partial.nc").exists():
         time.sleep(0.05)
-    time.sleep(0.3)
+    time.sleep(0.1)  # mid-run: the 15 s horizon takes about a second of wall time
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert (out / "result.partial.nc").exists()
