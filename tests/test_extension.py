@@ -12,6 +12,7 @@ from pydantic import Field
 from typer.testing import CliRunner
 
 import cftlab as cft
+from cftlab.engine.linalg import computed_torque
 from cftlab.engine.part import Config, Part
 
 
@@ -36,11 +37,7 @@ def pid_law(P, i, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
         s[k] = ed[k] + (P.kp / P.kd) * e[k]
         nn[k] = 0.0
         tau1[k] = 0.0
-    for k in range(d):
-        t = h0[k]
-        for j in range(d):
-            t += M0[k, j] * work[j]
-        tau2[k] = t
+    computed_torque(M0, h0, work, tau2)  # h0 + M0 @ work, the engine's shared helper
 
 
 class PIDController(Part):

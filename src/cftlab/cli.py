@@ -141,9 +141,7 @@ class _OutDir:
 
     def discard(self) -> None:
         """Release the lock; remove the directory if this run created it and it is still empty."""
-        if self.fd >= 0:
-            os.close(self.fd)
-            self.fd = -1
+        self.release()
         if self.created:
             try:
                 self.out.rmdir()

@@ -94,8 +94,8 @@ class _Records:
         self.lead[sl] = RLEAD[:count]
         self.n += count
 
-    def view(self, start: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        sl = slice(start, self.n)
+    def view(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        sl = slice(0, self.n)
         return self.t[sl], self.rec[sl], self.sig[sl], self.lead[sl]
 
 

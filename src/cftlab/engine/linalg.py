@@ -10,7 +10,7 @@ import math
 
 from .part import law
 
-__all__ = ["matvec", "solve_default", "spd_solve"]
+__all__ = ["computed_torque", "solve_default", "spd_solve"]
 
 
 @law
@@ -44,16 +44,18 @@ def spd_solve(M, b, x, d):
 
 
 @law
-def matvec(M, v, out, d):
-    """``out = M v`` for a d x d matrix."""
-    for i in range(d):
-        t = 0.0
-        for k in range(d):
-            t += M[i, k] * v[k]
-        out[i] = t
-
-
-@law
 def solve_default(P, i, M, b, x):
     """The default ``solve`` law of a robot: Cholesky (``M`` is overwritten)."""
     spd_solve(M, b, x, M.shape[0])
+
+
+@law
+def computed_torque(M0, h0, v, out):
+    r"""The computed-torque term of the nominal model, :math:`h_0+M_0v` (``out`` of size d), shared by every
+    controller's :math:`\tau_{i,2}`."""
+    d = out.shape[0]
+    for k in range(d):
+        t = h0[k]
+        for j in range(d):
+            t += M0[k, j] * v[j]
+        out[k] = t

@@ -57,12 +57,3 @@ class Part:
     def params(self) -> Any:
         """The NamedTuple of named parameters handed to the laws."""
         raise NotImplementedError
-
-    @classmethod
-    def law_refs(cls) -> dict[str, tuple[str, str]]:
-        """``{role: (module, name)}`` of every law, for the kernel generator."""
-        out = {}
-        for role, fn in cls.laws.items():
-            py = getattr(fn, "py_func", fn)
-            out[role] = (py.__module__, py.__name__)
-        return out

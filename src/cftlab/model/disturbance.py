@@ -63,6 +63,3 @@ class Disturbance(Part):
 
     def params(self) -> DisturbanceParams:
         return DisturbanceParams(self.amplitude, self.omega, self.phase)
-
-    def bound(self) -> float:
-        return float(np.linalg.norm(self.amplitude))

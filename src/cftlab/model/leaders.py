@@ -366,7 +366,7 @@ class LeaderSet:
         self._table_T = t_end
 
     def params(self) -> tuple[Any, ...]:
-        """One NamedTuple per kind present, in the order of :attr:`kinds`."""
+        """One NamedTuple per kind present, in the order of :attr:`groups`."""
         out = []
         for cls, (kind, idx) in zip(self.kind_classes, self.groups.items(), strict=True):
             ix = np.asarray(idx, dtype=np.int64)
@@ -377,10 +377,6 @@ class LeaderSet:
             else:
                 out.append(cls.params(ix, [self.configs[k] for k in idx], self.dim))
         return tuple(out)
-
-    @property
-    def kinds(self) -> list[str]:
-        return list(self.groups)
 
     def laws(self) -> list[Any]:
         return [cls.law for cls in self.kind_classes]
@@ -402,10 +398,6 @@ class LeaderSet:
     def gamma(self, t: float) -> NDArray[np.float64]:
         """Stacked ``col(x0, v0, a0)`` of shape ``(K, 3, d)``."""
         return self.gamma_many(np.array([t]))[0]
-
-    def state(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        g = self.gamma(t)
-        return g[:, 0], g[:, 1], g[:, 2]
 
     def acceleration_bounds(self, t_end: float = 15.0) -> NDArray[np.float64]:
         """:math:`\\delta_0\\ge\\sup\\|a_0(t)\\|` per leader (Assumption 3): closed form where the kind has one,

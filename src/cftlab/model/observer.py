@@ -91,14 +91,6 @@ class FixedTimeObserver(Part):
         self.sigma, self.eta = tuple(c.sigma), tuple(c.eta)
         self.p_hi, self.p_lo, self.varsigma = c.m1 / c.n1, c.m2 / c.n2, float(c.varsigma)
 
-    @property
-    def sigma_min(self) -> float:
-        return min(self.sigma)
-
-    @property
-    def eta_min(self) -> float:
-        return min(self.eta)
-
     def params(self) -> ObserverParams:
         return ObserverParams(np.array(self.sigma, float), np.array(self.eta, float), float(self.p_hi),
                               float(self.p_lo), self.varsigma, self.p_hi == 2.0 and self.p_lo == 0.5)

@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field, field_validator, model_validator
 
+from ...engine.linalg import computed_torque
 from ...engine.part import Config, Part, law
 from ...errors import RuleError
 from ..powers import MODES, absp, sigp2, smooth
@@ -122,11 +123,7 @@ def control(P, i, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
         hi, lo = sigp2(sk, P.p_hi, P.p_lo)
         delta = P.sigma4 * hi + P.eta4 * lo
         work[k] = ah[k] - gam * edk * edk / D - P.p_lo * D * D * (w / tw if w != 0.0 else 0.0) - delta
-    for k in range(d):
-        t = h0[k]
-        for j in range(d):
-            t += M0[k, j] * work[j]
-        tau2[k] = t
+    computed_torque(M0, h0, work, tau2)
     if P.compensation:
         features(P.rbf, q, qd, work, d)
         vp = c[m * d]
@@ -157,7 +154,6 @@ class HFNAController(Part):
 
     Config = HFNAConfig
     laws: ClassVar[dict[str, Any]] = {"control": control}
-    has_network = True
 
     def __init__(self, cfg: HFNAConfig | None = None, *, n_robots: int, dof: int, compensation: bool = True,
                  sign: str | None = None, rbf_scale: NDArray[np.float64] | None = None, **kw: Any) -> None:

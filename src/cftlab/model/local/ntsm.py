@@ -14,6 +14,7 @@ from typing import Annotated, Any, ClassVar, NamedTuple
 
 from pydantic import Field, field_validator, model_validator
 
+from ...engine.linalg import computed_torque
 from ...engine.part import Config, Part, law
 from ...errors import RuleError
 from ..powers import MODES, sigp, smooth
@@ -61,11 +62,8 @@ def control(P, i, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
         s[k] = e[k] + sigp(ed[k], P.p_s) / P.gamma
         work[k] = ah[k] - P.gamma * P.q_over_p * sigp(ed[k], P.p_eq)
         nn[k] = 0.0
+    computed_torque(M0, h0, work, tau2)
     for k in range(d):
-        t = h0[k]
-        for j in range(d):
-            t += M0[k, j] * work[j]
-        tau2[k] = t
         tau1[k] = -P.gain * smooth(s[k], P.mode, P.width)
 
 
@@ -74,7 +72,6 @@ class NTSMController(Part):
 
     Config = NTSMConfig
     laws: ClassVar[dict[str, Any]] = {"control": control}
-    has_network = False
 
     def __init__(self, cfg: NTSMConfig | None = None, *, n_robots: int, dof: int, beta: float = 50.0,
                  sign: str = "tanh", boundary_layer: float = 0.05, **kw: Any) -> None:

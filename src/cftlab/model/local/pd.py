@@ -11,6 +11,7 @@ from typing import Annotated, Any, ClassVar, NamedTuple
 
 from pydantic import Field
 
+from ...engine.linalg import computed_torque
 from ...engine.part import Config, Part, law
 
 __all__ = ["PDConfig", "PDController"]
@@ -34,11 +35,8 @@ class PDParams(NamedTuple):
 def control(P, i, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
     """PD law for robot i (no controller state)."""
     d = q.shape[0]
+    computed_torque(M0, h0, ah, tau2)
     for k in range(d):
-        t = h0[k]
-        for j in range(d):
-            t += M0[k, j] * ah[j]
-        tau2[k] = t
         tau1[k] = -P.kp * e[k] - P.kd * ed[k]
         s[k] = ed[k] + (P.kp / P.kd) * e[k]
         nn[k] = 0.0
@@ -49,7 +47,6 @@ class PDController(Part):
 
     Config = PDConfig
     laws: ClassVar[dict[str, Any]] = {"control": control}
-    has_network = False
     work_size = 1
 
     def __init__(self, cfg: PDConfig | None = None, *, n_robots: int, dof: int, **kw: Any) -> None:

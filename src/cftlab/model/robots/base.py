@@ -14,7 +14,7 @@ each). The methods :meth:`Robot.inertia`, :meth:`Robot.coriolis`, :meth:`Robot.g
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -86,7 +86,3 @@ class Robot(Part):
     def solve(self, q: Arr, b: Arr) -> Arr:
         """:math:`M(q)^{-1}b` (numpy, for users and tests)."""
         return np.linalg.solve(self.inertia(q), np.asarray(b, float)[..., None])[..., 0]
-
-    def subset(self, index: Any) -> Robot:
-        """The same model restricted to the robots ``index`` (used to build per-robot tables)."""
-        raise NotImplementedError
