@@ -174,6 +174,10 @@ def _variant(name: str, d: dict) -> None:
         d["observer"].update(m1=3, n1=2, m2=2, n2=3, sigma=[5.0, 6.0, 7.0], eta=[4.0, 3.0, 2.0])
     elif name == "ntsm-gains-sat":
         c.update(kind="ntsm", sign="sat", beta=20.0, ntsm={"gamma": 2.0, "p": 7, "q": 5, "k": 3.0})
+    elif name == "lyapunov-late-adaptation":
+        c.update(update_law="lyapunov", adapt_start=1.0, alpha1=50.0)
+    elif name == "te-start-projection":
+        c.update(adapt_start="Te", khat_max=0.2, varpi_max=1.0, alpha1=20.0, leakage=0.1)
     elif name == "pd-gains":
         c.update(kind="pd-consensus", pd={"kp": 50.0, "kd": 7.0})
     else:
@@ -182,7 +186,7 @@ def _variant(name: str, d: dict) -> None:
 
 VARIANTS = ("beta-list-sat", "saturation-varsigma-leakage", "no-deadzone-no-disturbance", "rbf-haykin-full",
             "sinusoid-polynomial-leaders", "one-value-robot-tables", "defaults-only", "other-gains",
-            "ntsm-gains-sat", "pd-gains")
+            "ntsm-gains-sat", "pd-gains", "lyapunov-late-adaptation", "te-start-projection")
 
 
 

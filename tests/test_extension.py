@@ -29,7 +29,7 @@ class PIDParams(NamedTuple):
 
 
 @cft.law
-def pid_law(P, i, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
+def pid_law(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
     d = q.shape[0]
     for k in range(d):
         work[k] = ah[k] - P.kp * e[k] - P.kd * ed[k] - P.ki * c[k]

@@ -97,6 +97,16 @@ CASES: list[tuple[str, list[str], int, str]] = [
     ("summary of a missing file", ["summary", "nothing.nc"], 2, "does not exist"),
     ("summary of a directory", ["summary", "."], 2, "is a directory"),
     ("animate to a .txt", ["animate", "nothing.nc", "--out", "a.txt"], 2, "expected a .gif or .mp4"),
+    ("unknown update law", ["check", "paper", S, 'controller.update_law="gradient"'], 2,
+     "controller.update_law = 'gradient'"),
+    ("negative adaptation start", ["check", "paper", S, "controller.adapt_start=-1.0"], 2, "controller.adapt_start"),
+    ("zero projection bound", ["check", "paper", S, "controller.khat_max=0.0"], 2, "controller.khat_max = 0.0"),
+    ("learning grid not numbers", ["study", "learning", "paper-learning", "--alpha1", "1,fast", "--out", "{out}"],
+     2, "--alpha1 = '1,fast': 'fast' is not a number"),
+    ("learning grid negative", ["study", "learning", "paper-learning", "--beta", "-5", "--out", "{out}"], 2,
+     "--beta = '-5': -5 is not a finite number >= 0"),
+    ("learning grid repeated", ["study", "learning", "paper-learning", "--beta", "5,5", "--out", "{out}"], 2,
+     "--beta = [5.0, 5.0]: a value is given twice"),
     ("unreachable Dask scheduler", ["sweep", "paper", "--samples", "1", "--seed", "0", "--scheduler",
                                     "tcp://127.0.0.1:1", "--out", "{out}"], 2, "cannot connect"),
 ]
@@ -110,7 +120,7 @@ def _run(args: list[str], tmp: Path) -> tuple[int, str, bool]:
     cwd = os.getcwd()
     os.chdir(tmp)
     try:
-        r = CliRunner().invoke(app, [*argv, "--no-progress"] if argv[0] in ("run", "sweep") else argv,
+        r = CliRunner().invoke(app, [*argv, "--no-progress"] if argv[0] in ("run", "sweep", "study") else argv,
                                env={"COLUMNS": "300"})
     finally:
         os.chdir(cwd)

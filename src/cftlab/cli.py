@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 import tempfile
@@ -584,6 +585,65 @@ def study_fixed_time(scenario: ScenarioArg = "paper",
     con.print(t)
     con.print(f"verdict: {st['verdict']}")
     con.print(f"wrote {out}/study.csv, study.json, study.png, study.pdf")
+
+
+def _floats(opt: str, raw: str) -> list[float]:
+    vals = []
+    for part in raw.split(","):
+        try:
+            v = float(part)
+        except ValueError:
+            _fail(f"{opt} = {raw!r}: {part.strip()!r} is not a number (expected numbers with commas, e.g. 1,10,100)")
+        if not math.isfinite(v) or v < 0:
+            _fail(f"{opt} = {raw!r}: {part.strip()} is not a finite number >= 0")
+        vals.append(v)
+    return vals
+
+
+@study_app.command("learning")
+def study_learning(scenario: ScenarioArg = "paper-learning",
+                   alpha1: Annotated[str, typer.Option(help="Adaptation rates alpha1, comma-separated.")] =
+                   "0.1,1,10,100,1000",
+                   beta: Annotated[str, typer.Option(help="Robust gains beta, comma-separated.")] = "1,5,10,20,50",
+                   samples: Annotated[int, typer.Option(help="Seeded initial draws per grid point.")] = 3,
+                   seed: Annotated[int, typer.Option(help="Root seed.")] = 0,
+                   workers: Annotated[int, typer.Option(help="Local worker processes.")] = 1,
+                   scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address tcp://host:port.")]
+                   = None,
+                   set_: SetOpt = None,
+                   out: Annotated[Path, typer.Option(help="Output directory (resumable).")] = Path("runs/learning"),
+                   progress: Annotated[bool, typer.Option(help="Show progress bars.")] = True) -> None:
+    """hfna against ft-no-compensation over alpha1 x beta: heat maps, CSV (resumable, seeded)."""
+    from rich.table import Table
+
+    from .errors import CftlabError
+    from .learning import learning_study
+
+    a1, b = _floats("--alpha1", alpha1), _floats("--beta", beta)
+    if samples < 1:
+        _fail(f"--samples = {samples}: expected >= 1")
+    try:
+        sc = _load(scenario, set_)
+        res = learning_study(sc, a1, b, samples=samples, seed=seed, out=out, workers=workers, scheduler=scheduler,
+                             progress=progress)
+    except CftlabError as exc:
+        _fail(str(exc))
+    t = Table(title=f"learning study of {sc.name} ({samples} seeds per cell; means; e and eps after 5 s)",
+              header_style="bold")
+    for col in ("beta", "alpha1", "RMS e hfna", "RMS e baseline", "ratio", "peak |tau| hfna", "eps/F hfna",
+                "varpi growth", "failed"):
+        t.add_column(col, justify="right")
+    def f(v: Any) -> str:
+        return "-" if v is None else f"{v:.3g}"
+
+    for r in res["table"]:
+        t.add_row(f"{r['beta']:g}", f"{r['alpha1']:g}", f(r["hfna_rms_error_after"]), f(r["baseline_rms_error_after"]),
+                  f(r["error_ratio"]), f(r["hfna_peak_torque"]), f(r["hfna_eps_ratio"]), f(r["hfna_varpi_growth"]),
+                  str(r["hfna_failed"] + r["baseline_failed"]))
+    con = _console()
+    con.print(t)
+    con.print(f"wrote {out}/learning.csv, learning.json, learning.png, learning.pdf (samples in {out}/hfna, "
+              f"{out}/ft-no-compensation)")
 
 
 @app.command()

@@ -13,7 +13,8 @@ import numpy as np
 import xarray as xr
 from numpy.typing import NDArray
 
-__all__ = ["observer_convergence_time", "settle_time", "summary", "tracking_time"]
+__all__ = ["comparison_metrics", "learning_metrics", "observer_convergence_time", "settle_time", "summary",
+           "tracking_time"]
 
 
 def settle_time(t: NDArray[np.float64], err: NDArray[np.float64], tol: float) -> float | None:
@@ -110,4 +111,48 @@ def comparison_metrics(ds: xr.Dataset, band: float = 0.1, after: float = 5.0,
         "chattering": float(tv / (N * span)) if span > 0 else None,
         "observer_time": observer_convergence_time(ds, observer_tol),
     }
+    return {k: _clean(v) for k, v in out.items()}
+
+
+def learning_metrics(ds: xr.Dataset, after: float = 5.0, window: float = 5.0) -> dict[str, Any]:
+    r"""The quantities behind the learning claims of Figs. 9-11 (``cftlab study learning``, README claims).
+
+    * ``rms_error_after``: RMS of all :math:`e_i` over :math:`t\ge` ``after``;
+    * ``peak_torque``: max :math:`|\tau|` over the whole run (transient included; on the recorded samples);
+    * ``rms_F_after``, ``rms_eps_after``: RMS of the lumped uncertainty :math:`F_i` and of the network's
+      residual :math:`\varepsilon_i=F_i-\hat K_i^{\mathsf T}\varphi_i` over :math:`t\ge` ``after``, and
+      ``eps_ratio`` = their ratio (1 without compensation);
+    * ``varpi_growth``: the largest relative growth over the robots of :math:`\hat\varpi_i` over the last
+      ``window`` seconds, :math:`\max_i(\hat\varpi_i(T)-\hat\varpi_i(T-w))/\hat\varpi_i(T-w)`
+      (None when :math:`\hat\varpi\equiv0`), and ``varpi_final_max``, ``khat_final_max`` (max over robots of
+      :math:`\hat\varpi_i(T)`, :math:`\|\hat K_i(T)\|_F`);
+    * ``chattering``: as in :func:`comparison_metrics`.
+    """
+    t = ds["time"].values
+    late = t >= after
+    F = ds["F"].values[late]
+    eps = ds["eps"].values[late]
+    rms_f = float(np.sqrt(np.mean(F**2))) if late.any() else math.nan
+    rms_eps = float(np.sqrt(np.mean(eps**2))) if late.any() else math.nan
+    growth = vfin = None
+    if "varpi" in ds:
+        v = ds["varpi"].values.astype(float)
+        j = int(np.searchsorted(t, t[-1] - window - 1e-9))
+        vfin = float(v[-1].max())
+        if np.abs(v[j]).max() > 0:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                g = (v[-1] - v[j]) / np.abs(v[j])
+            growth = float(np.nanmax(np.where(v[j] != 0, g, np.nan)))
+    if "Khat_norm" in ds:
+        kfin = float(ds["Khat_norm"].isel(time=-1).max())
+    elif "Khat" in ds:
+        kfin = float(np.sqrt((ds["Khat"].isel(time=-1) ** 2).sum(("neuron", "axis"))).max())
+    else:
+        kfin = None
+    cm = comparison_metrics(ds, after=after)
+    out = {"rms_error_after": cm["rms_error_after"], "peak_torque": cm["peak_torque"],
+           "rms_F_after": rms_f, "rms_eps_after": rms_eps,
+           "eps_ratio": rms_eps / rms_f if rms_f > 0 else math.nan, "varpi_growth": growth,
+           "varpi_final_max": vfin, "khat_final_max": kfin, "chattering": cm["chattering"],
+           "tracking_time": cm["tracking_time"], "after": after, "window": window}
     return {k: _clean(v) for k, v in out.items()}

@@ -14,6 +14,10 @@ Output directory::
     metrics.csv           one row per sample: index, grid values, seed, status, metrics, error
     sweep.nc              every finished sample along a ``sample`` dimension
 
+With ``summarize`` (a module-level function ``Dataset -> dict``), each worker reduces its samples to that
+dictionary at full recorded resolution and stores ``samples/NNNNNN.json`` instead of the trajectory; there
+is then no ``sweep.nc`` (``cftlab study learning`` works this way).
+
 A sweep that is interrupted and started again with the same arguments skips finished samples.
 """
 
@@ -95,6 +99,7 @@ class SweepPlan:
     seed: int
     grid: list[tuple[str, list[Any]]] = field(default_factory=list)
     batch: int = 8
+    store: str = "datasets"   # or "metrics:<module>:<function>" (see run_sweep's summarize)
 
     def __post_init__(self) -> None:
         if self.batch < 1:
@@ -122,7 +127,7 @@ class SweepPlan:
     def manifest(self) -> dict[str, Any]:
         return {"format": MANIFEST, "scenario_toml": self.scenario_toml, "samples": self.samples,
                 "seed": self.seed, "grid": [[k, v] for k, v in self.grid], "batch": self.batch,
-                "sample_seeds": self.seeds}
+                "sample_seeds": self.seeds, "store": self.store}
 
 
 def _scenario_for(scenario_toml: str, point: dict[str, Any], allow_python: bool = False):
@@ -134,20 +139,33 @@ def _scenario_for(scenario_toml: str, point: dict[str, Any], allow_python: bool 
     return sc.with_overrides(point) if point else sc
 
 
+def _summarizer(store: str) -> Callable[[Any], dict[str, Any]] | None:
+    if store == "datasets":
+        return None
+    import importlib
+
+    _, mod, fn = store.split(":")
+    return getattr(importlib.import_module(mod), fn)
+
+
 def _run_chunk(scenario_toml: str, point: dict[str, Any], seeds: list[int], indices: list[int],
-               allow_python: bool = False) -> list[tuple[int, str, Any]]:
-    """Worker: one batched integration; returns ``(index, "ok", Dataset)`` or ``(index, "failed", message)``.
+               allow_python: bool = False, store: str = "datasets") -> list[tuple[int, str, Any]]:
+    """Worker: one batched integration; returns ``(index, "ok", Dataset or metrics dict)`` or
+    ``(index, "failed", message)``.
 
     A divergence fails only the sample that diverged (the others are run again without it).
     """
     from .simulation import simulate_batch_tolerant
 
+    summarize = _summarizer(store)
     res = simulate_batch_tolerant(_scenario_for(scenario_toml, point, allow_python), seeds, progress=False)
     out = []
     for idx, seed in zip(indices, seeds, strict=True):
         r = res[seed]
         if isinstance(r, str):
             out.append((idx, "failed", r))
+        elif summarize is not None:
+            out.append((idx, "ok", summarize(r.ds)))
         else:
             r.ds.attrs["sample"] = idx
             out.append((idx, "ok", r.ds))
@@ -165,8 +183,9 @@ def _atomic_write(path: Path, writer: Callable[[Path], None]) -> None:
         Path(tmp).unlink(missing_ok=True)
 
 
-def _sample_path(out: Path, idx: int, failed: bool = False) -> Path:
-    return out / "samples" / (f"{idx:06d}.failed.json" if failed else f"{idx:06d}.nc")
+def _sample_path(out: Path, idx: int, failed: bool = False, metrics: bool = False) -> Path:
+    return out / "samples" / (f"{idx:06d}.failed.json" if failed else f"{idx:06d}.json" if metrics else
+                              f"{idx:06d}.nc")
 
 
 def _readable(path: Path) -> bool:
@@ -181,12 +200,14 @@ def _readable(path: Path) -> bool:
 
 
 def _done(out: Path, idx: int) -> bool:
-    return _sample_path(out, idx).exists() or _sample_path(out, idx, True).exists()
+    return (_sample_path(out, idx).exists() or _sample_path(out, idx, True).exists()
+            or _sample_path(out, idx, metrics=True).exists())
 
 
 def run_sweep(scenario: Any, samples: int, seed: int, out: str | os.PathLike[str], *,
               grid: Sequence[tuple[str, list[Any]]] | None = None, workers: int = 1, scheduler: str | None = None,
-              batch: int = 8, progress: bool = True, max_chunks: int | None = None) -> dict[str, Any]:
+              batch: int = 8, progress: bool = True, max_chunks: int | None = None,
+              summarize: Callable[[Any], dict[str, Any]] | None = None) -> dict[str, Any]:
     """Run (or resume) a sweep; see the module docstring for the layout of ``out``.
 
     Parameters
@@ -205,6 +226,9 @@ def run_sweep(scenario: Any, samples: int, seed: int, out: str | os.PathLike[str
         Seeds per vectorised integration.
     max_chunks : int, optional
         Stop after this many chunks (for tests of interruption).
+    summarize : callable, optional
+        A module-level function ``Dataset -> dict`` of JSON numbers: store its value per sample instead of
+        the trajectory (see the module docstring).
 
     Returns
     -------
@@ -218,7 +242,13 @@ def run_sweep(scenario: Any, samples: int, seed: int, out: str | os.PathLike[str
     for key, vals in grid:  # validate every grid point before anything runs
         for v in vals:
             sc.with_overrides({key: v})
-    plan = SweepPlan(sc.to_toml(), samples, seed, grid, batch)
+    store = "datasets"
+    if summarize is not None:
+        store = f"metrics:{summarize.__module__}:{summarize.__qualname__}"
+        if "." in summarize.__qualname__ or summarize.__module__ == "__main__":
+            raise ConfigError(f"summarize = {summarize.__qualname__}: expected a module-level function of an "
+                              "importable module (workers import it by name)")
+    plan = SweepPlan(sc.to_toml(), samples, seed, grid, batch, store)
     for p in plan.points:
         sc.with_overrides(p) if p else sc
     out = Path(out)
@@ -239,12 +269,17 @@ def run_sweep(scenario: Any, samples: int, seed: int, out: str | os.PathLike[str
     for f in (out / "samples").glob("*.nc"):  # a damaged sample file is computed again
         if not _readable(f):
             f.unlink(missing_ok=True)
+    for f in (out / "samples").glob("[0-9]*[0-9].json"):
+        try:
+            json.loads(f.read_text())
+        except (ValueError, OSError):
+            f.unlink(missing_ok=True)
     man_path = out / "sweep.json"
     man = plan.manifest()
     if man_path.exists():
         old = json.loads(man_path.read_text())
         for k in man:
-            if old.get(k) != man[k]:
+            if old.get(k, "datasets" if k == "store" else None) != man[k]:  # "store" is newer than format 1
                 raise ConfigError(f"sweep directory {str(out)!r} holds a different sweep ({k!r} differs); "
                                   "use another --out or the same arguments")
     else:
@@ -263,7 +298,10 @@ def run_sweep(scenario: Any, samples: int, seed: int, out: str | os.PathLike[str
         for idx, status, payload in results:
             if _done(out, idx):
                 continue
-            if status == "ok":
+            if status == "ok" and isinstance(payload, dict):
+                _atomic_write(_sample_path(out, idx, metrics=True),
+                              lambda p, m=payload: p.write_text(json.dumps(m)))
+            elif status == "ok":
                 _atomic_write(_sample_path(out, idx), lambda p, ds=payload: ds.to_netcdf(p, engine="netcdf4"))
             else:
                 _atomic_write(_sample_path(out, idx, True),
@@ -274,7 +312,8 @@ def run_sweep(scenario: Any, samples: int, seed: int, out: str | os.PathLike[str
         bar.update(n_done, n_failed, n_computed, time.perf_counter() - t0)
 
     allow = bool(getattr(scenario, "_allow_python", False))
-    args = [(plan.scenario_toml, points[p], [plan.seeds[i % samples] for i in ix], ix, allow) for p, ix in todo]
+    args = [(plan.scenario_toml, points[p], [plan.seeds[i % samples] for i in ix], ix, allow, store)
+            for p, ix in todo]
     try:
         if client is not None:
             from dask.distributed import as_completed
@@ -299,7 +338,8 @@ def run_sweep(scenario: Any, samples: int, seed: int, out: str | os.PathLike[str
         bar.close()
     _write_tables(out, plan)
     wall = time.perf_counter() - t0
-    n_ok = sum(1 for i in range(plan.n_total) if _sample_path(out, i).exists())
+    n_ok = sum(1 for i in range(plan.n_total)
+               if _sample_path(out, i).exists() or _sample_path(out, i, metrics=True).exists())
     n_fail_all = sum(1 for i in range(plan.n_total) if _sample_path(out, i, True).exists())
     return {"total": plan.n_total, "done": n_ok + n_fail_all, "ok": n_ok, "failed": n_fail_all,
             "computed": n_computed, "skipped": skipped, "wall_s": wall,
@@ -349,8 +389,10 @@ def _write_tables(out: Path, plan: SweepPlan) -> None:
         p, k = divmod(idx, plan.samples)
         base = {"sample": idx, **{key: json.dumps(points[p][key]) for key in keys},
                 "seed": plan.seeds[k]}
-        okp, fp = _sample_path(out, idx), _sample_path(out, idx, True)
-        if okp.exists():
+        okp, fp, mp = _sample_path(out, idx), _sample_path(out, idx, True), _sample_path(out, idx, metrics=True)
+        if mp.exists():
+            rows.append({**base, "status": "ok", **json.loads(mp.read_text()), "error": ""})
+        elif okp.exists():
             with xr.open_dataset(okp, engine="netcdf4") as ds:
                 ds = ds.load()
             rows.append({**base, "status": "ok", **_metric_row(ds), "error": ""})
@@ -394,7 +436,7 @@ def rerun(out: str | os.PathLike[str], index: int):
     if man.get("format") != MANIFEST:
         raise CftlabError(f"{out}: not a cftlab sweep directory")
     plan = SweepPlan(man["scenario_toml"], man["samples"], man["seed"], [(k, v) for k, v in man["grid"]],
-                     man["batch"])
+                     man["batch"], man.get("store", "datasets"))
     if not 0 <= index < plan.n_total:
         raise ConfigError(f"sample = {index}: expected 0..{plan.n_total - 1}")
     p, k = divmod(index, plan.samples)

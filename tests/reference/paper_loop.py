@@ -162,6 +162,7 @@ class ReferenceLoop:
         self.obs_hi = ob.get("m1", 2) / ob.get("n1", 1)
         self.obs_lo = ob.get("m2", 1) / ob.get("n2", 2)
         self.varsigma = float(ob.get("varsigma", 0.0))
+        self.obs_n = [int(ob.get(k, v)) for k, v in (("n1", 1), ("m1", 2), ("m2", 1), ("n2", 2))]
         self._controller(data.get("controller", {}))
         ini = data.get("initial", {})
         self.q_range, self.qd_range = ini.get("q", [-5.0, 5.0]), ini.get("qd", [-0.2, 0.2])
@@ -182,6 +183,14 @@ class ReferenceLoop:
         self.sign = "sign" if self.kind == "smc-sign" else c.get("sign", "tanh")
         self.width = float(c.get("boundary_layer", 0.05))
         self.leakage = float(c.get("leakage", 0.0))
+        self.update_law = c.get("update_law", "paper")
+        start = c.get("adapt_start", 0.0)
+        if start == "Te":    # observer bound, eq. (15): n1/(sigma_min (m1 - n1)) + n2/(eta_min (n2 - m2))
+            start = (self.obs_n[0] / (self.obs_sigma.min() * (self.obs_n[1] - self.obs_n[0]))
+                     + self.obs_n[3] / (self.obs_eta.min() * (self.obs_n[3] - self.obs_n[2])))
+        self.t_adapt = float(start)
+        self.khat_max = c.get("khat_max")
+        self.varpi_max = c.get("varpi_max")
         self.compensation = self.kind in ("hfna", "smc-sign")
         pd, nt = c.get("pd", {}), c.get("ntsm", {})
         self.kp, self.kd = float(pd.get("kp", 100.0)), float(pd.get("kd", 20.0))
@@ -247,7 +256,7 @@ class ReferenceLoop:
         z = np.concatenate([q, qd], axis=-1)                                            # (N, 4)
         return np.exp(-((z[:, None, :] - self.centers[None]) ** 2).sum(-1) / self.rbf_denom)
 
-    def control(self, q, qd, xi, K, varpi):
+    def control(self, t, q, qd, xi, K, varpi):
         r"""Local layer: eq. (6) (HFNA and its two variants) or a comparison law.
 
         HFNA, with :math:`\hat e=q-r-\hat x`, :math:`\dot{\hat e}=\dot q-\hat v`, :math:`a=m_3/n_3-m_4/n_4`:
@@ -256,6 +265,11 @@ class ReferenceLoop:
         :math:`\tau_2=C_0\dot q+G_0+H_0[\hat a-\Gamma\dot{\hat e}^2/D-\tfrac{m_4}{n_4}D^2w^{(2m_4-n_4)/m_4}-\delta]`,
         :math:`\tau_1=-\hat K^{\mathsf T}\varphi-(\beta+\hat\varpi)\mathrm{sgn}(\hat s)`,
         :math:`\dot{\hat K}=\alpha_1\varphi\hat s^{\mathsf T}`, :math:`\dot{\hat\varpi}=\alpha_2\|\hat s\|_1`.
+        Options: ``update_law = "lyapunov"`` puts :math:`y=H_0^{-1}(N\circ\hat s)`,
+        :math:`N=\tfrac{n_4}{m_4}|w|^{(n_4-m_4)/m_4}/D`, in place of :math:`\hat s` in the sign term and both
+        updates; no adaptation before ``adapt_start``; ``khat_max`` projects :math:`\dot{\hat K}` onto the
+        tangent of the ball :math:`\|\hat K\|_F\le K_{\max}` when on or outside it and moving out;
+        ``varpi_max`` stops :math:`\hat\varpi` from growing beyond its bound.
         Returns a dict of ``e_hat, ed_hat, s, tau1, tau2, nn, dK, dvarpi``.
         """
         e, ed, ah = q - self.offsets - xi[:, 0], qd - xi[:, 1], xi[:, 2]
@@ -281,21 +295,33 @@ class ReferenceLoop:
             delta = self.sigma4 * odd_power(s, Fraction(self.m3, self.n3)) + self.eta4 * odd_power(s, Fraction(m4, n4))
             inner = ah - Gam * ed * ed / D - (m4 / n4) * D * D * odd_power(w, Fraction(2 * m4 - n4, m4)) - delta
             tau2 = base + np.einsum("nij,nj->ni", H0, inner)
-            sg = sign_fn(s, self.sign, self.width)
             if self.compensation:
+                y = s
+                if self.update_law == "lyapunov":
+                    Nf = (n4 / m4) * np.abs(w) ** ((n4 - m4) / m4) / D
+                    y = np.linalg.solve(H0, (Nf * s)[..., None])[..., 0]
                 phi = self.features(q, qd)                                              # (N, m)
                 nn = np.einsum("nmd,nm->nd", K, phi)                                    # K^T phi
-                tau1 = -nn - (self.beta + varpi[:, None]) * sg
-                dK = self.alpha1 * phi[:, :, None] * s[:, None, :] - self.leakage * K
-                dv = self.alpha2 * np.abs(s).sum(-1) - self.leakage * varpi
+                tau1 = -nn - (self.beta + varpi[:, None]) * sign_fn(y, self.sign, self.width)
+                if t >= self.t_adapt:
+                    dK = self.alpha1 * phi[:, :, None] * y[:, None, :] - self.leakage * K
+                    dv = self.alpha2 * np.abs(y).sum(-1) - self.leakage * varpi
+                    if self.khat_max is not None:
+                        nk2 = (K * K).sum(axis=(1, 2))
+                        inner = (K * dK).sum(axis=(1, 2))
+                        out = (nk2 >= float(self.khat_max) ** 2) & (inner > 0)
+                        dK = np.where(out[:, None, None], dK - K * (inner / np.where(out, nk2, 1.0))[:, None, None],
+                                      dK)
+                    if self.varpi_max is not None:
+                        dv = np.where((varpi >= float(self.varpi_max)) & (dv > 0), 0.0, dv)
             else:                                                  # ft-no-compensation: Khat = 0, varpi = 0
-                tau1 = -self.beta * sg
+                tau1 = -self.beta * sign_fn(s, self.sign, self.width)
         return {"e_hat": e, "ed_hat": ed, "s": s, "tau1": tau1, "tau2": tau2, "nn": nn, "dK": dK, "dvarpi": dv}
 
     # ------------------------------------------------------------------------------------------ evaluation
     def _evaluate(self, t: float, st: dict[str, np.ndarray]):
         q, qd, xi, K, varpi = (np.asarray(st[k], float) for k in self.blocks)
-        c = self.control(q, qd, xi, K, varpi)
+        c = self.control(t, q, qd, xi, K, varpi)
         tau = c["tau1"] + c["tau2"]
         psi = self.actuator(tau)
         H, C, G = self.arm_terms(q, qd)

@@ -50,6 +50,10 @@ def build_system(sc: Any, check_graph: bool = True) -> Any:
     nominal = _part("robots.nominal", lambda: robot.from_config(sc.robots.nominal, N, sc.robots.g))
     leaders = _part("leaders", lambda: LeaderSet(sc.leaders, d))
     c = sc.controller
+    if c.adapt_start == "Te":  # adaptation starts at the observer's settling bound T_e (docs/model.md §6.7)
+        from ..bounds import observer_time
+
+        c = c.model_copy(update={"adapt_start": observer_time(sc)})
     spec = registry.CONTROLLERS[c.kind]
     sub = getattr(c, spec.table) if spec.table else None
     ctrl = _part("controller", lambda: spec.build(c, sub, N, d))

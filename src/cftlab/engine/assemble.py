@@ -78,7 +78,7 @@ for k in range(D):
     ht[k] = u1
 for j in range(NC):
     cst[j] = Y[oc + i * NC + j]
-ctrl_law(PC, i, q, qd, e, ed, ah, M0, hn, cst, dcs, tau1, tau2, s, nn, work)
+ctrl_law(PC, i, ts, q, qd, e, ed, ah, M0, hn, cst, dcs, tau1, tau2, s, nn, work)
 for j in range(NC):
     DY[oc + i * NC + j] = dcs[j]
 for k in range(D):
@@ -144,6 +144,8 @@ for kk in range(k0, k1):
     if bad != 0.0 or not math.isfinite(bad):
         FAIL[b] = kk + 1
         break
+    for i in range(N):
+        @PROJECT@
 if FAIL[b] < 0 and final and k1 % stride == 0:
     ts = k1 * h
     leaders_at(PL, ts, G)
@@ -356,9 +358,16 @@ class System:
             "true_solve": pl.get("solve", solve_default),
             "nom_mass": nl["mass"], "nom_coriolis": nl["coriolis"], "nom_gravity": nl["gravity"],
         }
+        if self.has_projection:
+            ns["ctrl_project"] = type(self.controller).laws["project"]
         for j, f in enumerate(self.leaders.laws()):
             ns[f"leader_{j}"] = f
         return ns
+
+    @property
+    def has_projection(self) -> bool:
+        """True when the controller projects its state back onto a set after every step (law ``project``)."""
+        return "project" in type(self.controller).laws and bool(getattr(self.controller, "projects", True))
 
     def kernel_source(self) -> str:
         """The generated kernel module (Python source) of this configuration."""
@@ -387,6 +396,7 @@ class System:
         src = _expand(src, "ROBOT", _ROBOT)
         src = _expand(src, "RECORD", record)
         src = _expand(src, "SCRATCH", _SCRATCH.replace("; ", "\n"))
+        src = _expand(src, "PROJECT", "ctrl_project(PC, i, x, oc + i * NC)" if self.has_projection else "pass")
         src = src.replace("@NC1@", str(max(lay.nc, 1))).replace("@NW1@", str(max(work, 1)))
         return src
 
@@ -558,6 +568,8 @@ class System:
                 if bad != 0.0 or not math.isfinite(bad):
                     FAIL[0] = kk + 1
                     return
+                if self.has_projection:
+                    phase(lambda j: k.project_range(rb[j], rb[j + 1], x, lay.oc, consts[15]))
             if final and k1 % stride == 0:
                 evaluate(k1 * h, x, KS[0], True)
                 k.record_one(k1 // stride - r0, 0, x, SG, Gs[0], REC, RSIG, RLEAD, *consts[:5], consts[11])

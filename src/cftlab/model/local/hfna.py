@@ -10,10 +10,16 @@ With :math:`a=m_3/n_3-m_4/n_4` and every power taken with the parity rule (docs/
         -\tfrac{m_4}{n_4}D_i^{\circ2}\circ\mathrm{sig}(w_i)^{(2m_4-n_4)/m_4}-\delta_i\big]\\
     \tau_{i,1}&=-\hat K_i^{\mathsf T}\varphi_i(z_i)-(\beta_i+\hat\varpi_i)\,\mathrm{sgn}(\hat s_i),\qquad
     \tau_i=\tau_{i,1}+\tau_{i,2}\\
-    \dot{\hat K}_i&=\alpha_1\varphi_i\hat s_i^{\mathsf T}-\lambda\hat K_i,\qquad
-    \dot{\hat\varpi}_i=\alpha_2\|\hat s_i\|_1-\lambda\hat\varpi_i
+    \dot{\hat K}_i&=\alpha_1\varphi_i y_i^{\mathsf T}-\lambda\hat K_i,\qquad
+    \dot{\hat\varpi}_i=\alpha_2\|y_i\|_1-\lambda\hat\varpi_i
 
-(:math:`\lambda` = ``leakage``, 0 in the paper). For positive odd integers the parities are fixed:
+(:math:`\lambda` = ``leakage``, 0 in the paper). The adaptation variable :math:`y_i` is :math:`\hat s_i` for
+``update_law = "paper"`` and :math:`y_i=H_{i0}^{-1}(N_i\circ\hat s_i)`,
+:math:`N_i=\tfrac{n_4}{m_4}|w_i|^{(n_4-m_4)/m_4}\circ D_i^{-1}`, for ``"lyapunov"``, which then also replaces
+:math:`\mathrm{sgn}(\hat s_i)` by :math:`\mathrm{sgn}(y_i)` in :math:`\tau_{i,1}` (docs/model.md §6.7). Options
+(docs/model.md §6.7): adaptation frozen for :math:`t<t_a` (``adapt_start``, a time or ``"Te"``), and the
+projection of :math:`\hat K_i` onto :math:`\|\hat K_i\|_F\le K_{\max}` and of :math:`\hat\varpi_i` onto
+:math:`\hat\varpi_i\le\varpi_{\max}`. For positive odd integers the parities are fixed:
 :math:`a` has an even reduced numerator (:math:`|\hat e|^a`, so :math:`D_i>0`), :math:`a-1`, :math:`n_4/m_4`,
 :math:`(2m_4-n_4)/m_4`, :math:`m_3/n_3`, :math:`m_4/n_4` odd ones (``sig``), and :math:`(n_4-m_4)/m_4` an even
 one; the law uses :math:`\mathrm{sig}(w)^{n_4/m_4}=w|w|^{(n_4-m_4)/m_4}` and
@@ -26,6 +32,7 @@ The kinds ``ft-no-compensation`` (Fig. 11a: no neural/adaptive part, :math:`\hat
 
 from __future__ import annotations
 
+import math
 from fractions import Fraction
 from typing import Annotated, Any, ClassVar, Literal, NamedTuple
 
@@ -33,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field, field_validator, model_validator
 
-from ...engine.linalg import computed_torque
+from ...engine.linalg import computed_torque, spd_solve
 from ...engine.part import Config, Part, law
 from ...errors import RuleError
 from ..powers import MODES, absp, sigp2, smooth
@@ -63,6 +70,10 @@ class HFNAConfig(Config):
     sign: Literal["tanh", "sat", "sign"] = "tanh"
     boundary_layer: PosFloat = 0.05
     leakage: NonNeg = 0.0
+    update_law: Literal["paper", "lyapunov"] = "paper"
+    adapt_start: NonNeg | Literal["Te"] = 0.0
+    khat_max: PosFloat | None = None
+    varpi_max: PosFloat | None = None
     rbf: RBFConfig = Field(default_factory=RBFConfig)
 
     @field_validator("m3", "n3", "m4", "n4")
@@ -97,19 +108,29 @@ class HFNAParams(NamedTuple):
     alpha1: float
     alpha2: float
     leakage: float
+    lyapunov: bool        # update_law = "lyapunov"
+    n4m4: float           # n4/m4
+    t_adapt: float        # adaptation frozen for t < t_adapt
+    khat_max: float       # projection bound of ||K_hat||_F (inf: off)
+    varpi_max: float      # projection bound of varpi_hat (inf: off)
     mode: int             # sgn implementation: 0 tanh, 1 sat, 2 sign
     width: float          # boundary layer
     compensation: bool    # neural + adaptive part on
     beta: NDArray[np.float64]   # (N,)
     m: int                # neurons
+    nk: int               # m d entries of K_hat
     rbf: RBFParams
 
 
 @law
-def control(P, i, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
-    """Eq. (6) for robot i. State ``c`` = (K_hat row-major (m, d), varpi_hat); ``work`` holds d + m scratch."""
+def control(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
+    """Eq. (6) for robot i at time t. State ``c`` = (K_hat row-major (m, d), varpi_hat).
+
+    ``work`` (d + m + 2d + d^2): v of tau_2 then y_i, phi, N o s_hat, a copy of H_i0 for the Cholesky solve.
+    """
     d = q.shape[0]
     m = P.m
+    ns = work[d + m:d + m + d]
     for k in range(d):
         ek = e[k]
         edk = ed[k]
@@ -119,6 +140,7 @@ def control(P, i, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
         tw = absp(w, P.p_n)
         sk = ek + w * tw
         s[k] = sk
+        ns[k] = P.n4m4 * tw / D * sk
         gam = -P.sigma0 * P.a * (ea / ek if ek != 0.0 else 0.0)
         hi, lo = sigp2(sk, P.p_hi, P.p_lo)
         delta = P.sigma4 * hi + P.eta4 * lo
@@ -126,21 +148,46 @@ def control(P, i, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
     computed_torque(M0, h0, work, tau2)
     if P.compensation:
         features(P.rbf, q, qd, work, d)
+        y = work[:d]
+        if P.lyapunov:  # y = H0^-1 (N o s_hat)
+            Mc = work[2 * d + m:2 * d + m + d * d].reshape((d, d))
+            for k in range(d):
+                for j in range(d):
+                    Mc[k, j] = M0[k, j]
+            spd_solve(Mc, ns, y, d)
+        else:
+            for k in range(d):
+                y[k] = s[k]
         vp = c[m * d]
         gain = P.beta[i] + vp
         acc = 0.0
         for k in range(d):
-            t = 0.0
+            tk = 0.0
             for j in range(m):
-                t += c[j * d + k] * work[d + j]
-            nn[k] = t
-            tau1[k] = -t - gain * smooth(s[k], P.mode, P.width)
-            acc += abs(s[k])
+                tk += c[j * d + k] * work[d + j]
+            nn[k] = tk
+            tau1[k] = -tk - gain * smooth(y[k], P.mode, P.width)
+            acc += abs(y[k])
+        if t < P.t_adapt:  # adaptation not started
+            for j in range(m * d + 1):
+                dc[j] = 0.0
+            return
+        kk = 0.0
+        kd = 0.0
         for j in range(m):
             a1p = P.alpha1 * work[d + j]
             for k in range(d):
-                dc[j * d + k] = a1p * s[k] - P.leakage * c[j * d + k]
-        dc[m * d] = P.alpha2 * acc - P.leakage * vp
+                cj = c[j * d + k]
+                g = a1p * y[k] - P.leakage * cj
+                dc[j * d + k] = g
+                kk += cj * cj
+                kd += cj * g
+        if kk >= P.khat_max * P.khat_max and kd > 0.0:  # projection onto ||K||_F <= khat_max
+            f = kd / kk
+            for j in range(m * d):
+                dc[j] -= f * c[j]
+        dv = P.alpha2 * acc - P.leakage * vp
+        dc[m * d] = 0.0 if (vp >= P.varpi_max and dv > 0.0) else dv
     else:
         for k in range(d):
             nn[k] = 0.0
@@ -149,11 +196,27 @@ def control(P, i, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
             dc[j] = 0.0
 
 
+@law
+def project(P, i, x, o):
+    """Projection method after every step (docs/model.md §6.7): robot i's K_hat (at ``x[o:o + m d]``) back
+    onto ||K_hat||_F <= khat_max and varpi_hat (at ``x[o + m d]``) onto varpi_hat <= varpi_max."""
+    nk = P.nk
+    acc = 0.0
+    for j in range(nk):
+        acc += x[o + j] * x[o + j]
+    if acc > P.khat_max * P.khat_max:
+        f = P.khat_max / math.sqrt(acc)
+        for j in range(nk):
+            x[o + j] *= f
+    if x[o + nk] > P.varpi_max:
+        x[o + nk] = P.varpi_max
+
+
 class HFNAController(Part):
     """The paper's local layer; state blocks ``Khat`` (m, d) and ``varpi`` () per robot."""
 
     Config = HFNAConfig
-    laws: ClassVar[dict[str, Any]] = {"control": control}
+    laws: ClassVar[dict[str, Any]] = {"control": control, "project": project}
 
     def __init__(self, cfg: HFNAConfig | None = None, *, n_robots: int, dof: int, compensation: bool = True,
                  sign: str | None = None, rbf_scale: NDArray[np.float64] | None = None, **kw: Any) -> None:
@@ -170,6 +233,11 @@ class HFNAController(Part):
         m = self.rbf.n_neurons
         self.blocks = (("Khat", (m, dof)), ("varpi", ()))
         self.a = float(Fraction(c.m3, c.n3) - Fraction(c.m4, c.n4))
+        if c.adapt_start == "Te":  # a scenario replaces it by the observer's bound (config.build)
+            raise RuleError("adapt_start", '= "Te" needs the observer settling bound T_e: build the controller from '
+                            "a scenario, or give a time")
+        self.t_adapt = float(c.adapt_start)
+        self.projects = self.compensation and (c.khat_max is not None or c.varpi_max is not None)
 
     @property
     def n_neurons(self) -> int:
@@ -177,14 +245,17 @@ class HFNAController(Part):
 
     @property
     def work_size(self) -> int:
-        return self.dof + self.rbf.n_neurons
+        return 3 * self.dof + self.rbf.n_neurons + self.dof * self.dof
 
     def params(self) -> HFNAParams:
         c = self.cfg
         return HFNAParams(float(c.sigma0), float(c.eta0), float(c.sigma4), float(c.eta4), self.a,
                           (c.n4 - c.m4) / c.m4, c.m3 / c.n3, c.m4 / c.n4, float(c.alpha1), float(c.alpha2),
-                          float(c.leakage), MODES[self.sign], float(c.boundary_layer), self.compensation,
-                          self.beta, self.rbf.n_neurons, self.rbf.params())
+                          float(c.leakage), c.update_law == "lyapunov", c.n4 / c.m4, self.t_adapt,
+                          math.inf if c.khat_max is None else float(c.khat_max),
+                          math.inf if c.varpi_max is None else float(c.varpi_max), MODES[self.sign],
+                          float(c.boundary_layer), self.compensation,
+                          self.beta, self.rbf.n_neurons, self.rbf.n_neurons * self.dof, self.rbf.params())
 
 
 def register(registry: Any) -> None:

@@ -55,7 +55,7 @@ class NTSMParams(NamedTuple):
 
 
 @law
-def control(P, i, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
+def control(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
     """NTSM law for robot i (no controller state); ``work`` holds d scratch."""
     d = q.shape[0]
     for k in range(d):

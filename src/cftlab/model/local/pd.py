@@ -32,7 +32,7 @@ class PDParams(NamedTuple):
 
 
 @law
-def control(P, i, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
+def control(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
     """PD law for robot i (no controller state)."""
     d = q.shape[0]
     computed_torque(M0, h0, ah, tau2)
