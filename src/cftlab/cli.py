@@ -647,6 +647,36 @@ def study_learning(scenario: ScenarioArg = "paper-learning",
 
 
 @app.command()
+def claims(seeds: Annotated[str, typer.Option(help="Seeds, e.g. 0-4 or 1,4,7.")] = "0-4",
+           markdown: Annotated[bool, typer.Option(help="Print the table as Markdown (README).")] = False,
+           progress: Annotated[bool, typer.Option(help="Show progress bars.")] = False) -> None:
+    """Measure the paper's claims (Figs. 5-11, text) in the paper and paper-learning regimes."""
+    from rich.table import Table
+
+    from .claims import CRITERIA, claims_table
+    from .claims import markdown as to_markdown
+    from .compare import parse_seeds
+    from .errors import CftlabError
+
+    try:
+        rows = claims_table(parse_seeds(seeds), progress=progress)
+    except CftlabError as exc:
+        _fail(str(exc))
+    if markdown:
+        typer.echo(to_markdown(rows))
+        return
+    t = Table(title=f"the paper's claims, measured (seeds {seeds}; means unless max is said)", header_style="bold")
+    for col in ("claim", "source", "regime", "measured", "verdict"):
+        t.add_column(col)
+    for r in rows:
+        style = "green" if r["verdict"] == "reproduced" else "red"
+        t.add_row(r["claim"], r["figure"], r["regime"], r["measured"], f"[{style}]{r['verdict']}[/]")
+    con = _console()
+    con.print(t)
+    con.print("criteria: " + "; ".join(f"{k}: {v}" for k, v in CRITERIA.items()))
+
+
+@app.command()
 def scenarios() -> None:
     """List the packaged scenarios."""
     from .config import load_scenario, packaged_scenarios
