@@ -86,7 +86,24 @@ def _summary_table(summary: dict[str, Any], title: str):
         (f"peak |τ| after t = {summary.get('after', 5.0):g} s", "peak_abs_tau_after", "N·m"),
         ("final max ϖ̂_i", "final_varpi_max", ""),
         ("simulation wall time", "wall_time_s", "s"),
+        ("steps accepted / rejected", "steps", ""),
+        ("step size min / max", "step_range", "s"),
+        ("right-hand side evaluations", "rhs_evaluations", ""),
+        ("stiff stretches (stability-limited steps)", "stiff_stretches", ""),
+        ("stability check: max |R(hλ)| (> 1: unstable) at h|λ|", "stability", ""),
+        ("convergence check", "convergence_passed", ""),
     ]
+    summary = dict(summary)
+    if "steps_accepted" in summary:
+        summary["steps"] = f"{summary['steps_accepted']} / {summary['steps_rejected']}"
+        summary["step_range"] = f"{summary['step_min']:.3g} / {summary['step_max']:.3g}"
+    if "stability_amplification_max" in summary:
+        summary["stability"] = (f"{summary['stability_amplification_max']:.3g} at "
+                                f"{summary['stability_h_lambda_max']:.3g}")
+    if "convergence" in summary:
+        c = summary["convergence"]
+        summary["convergence_passed"] = (f"{'passed' if c['passed'] else 'FAILED'} (max |Δe| {c['max_abs_de']:.2g} "
+                                         f"rad against {c['refinement']['refined']})")
     t = Table(title=title, show_header=True, header_style="bold")
     t.add_column("metric")
     t.add_column("value", justify="right")
@@ -207,6 +224,9 @@ def run(scenario: ScenarioArg = "paper",
                                              "when complete; an interrupted run leaves a valid partial file.")
                           ] = False,
         force: Annotated[bool, typer.Option("--force", help="Replace a result already in DIR.")] = False,
+        convergence: Annotated[bool, typer.Option("--convergence", help="Also rerun with a tighter tolerance "
+                                                  "(adaptive) or a halved step and record the changes of every "
+                                                  "metric in summary.json.")] = False,
         progress: Annotated[bool, typer.Option(help="Show a progress bar on long runs.")] = True) -> None:
     """Simulate a scenario; write DIR/result.nc and DIR/summary.json and print a summary table.
 
@@ -236,8 +256,18 @@ def run(scenario: ScenarioArg = "paper",
             _console(stderr=True).print(f"partial result (status and last_time inside): {partial}")
         if lock is not None:
             lock.discard()
-        _fail(str(exc), 3 if type(exc).__name__ == "SimulationDiverged" else 2)
+        from .errors import SimulationDiverged
+
+        _fail(str(exc), 3 if isinstance(exc, SimulationDiverged) else 2)
     summ = res.summary()
+    if convergence:
+        from .convergence import convergence as check_convergence
+
+        try:
+            summ["convergence"] = check_convergence(sc, sc.simulation.seed, progress=progress)
+        except CftlabError as exc:
+            lock.discard()
+            _fail(f"convergence check: {exc}", 3 if type(exc).__name__.endswith(("Diverged", "Small")) else 2)
     summ["total_wall_time_s"] = time.perf_counter() - t_start
 
     def write_json(p: Path) -> None:
@@ -255,8 +285,10 @@ def run(scenario: ScenarioArg = "paper",
         res = Result.load(out_dir / "result.nc", lazy=True)
     lock.release()
     con = _console()
-    con.print(_summary_table(summ, f"cftlab run {sc.name} (seed {sc.simulation.seed}, {sc.simulation.integrator}, "
-                                   f"dt = {sc.simulation.dt:g} s, t_end = {sc.simulation.t_end:g} s)"))
+    sim = sc.simulation
+    how = f"rtol = {sim.rtol:g}" if sim.adaptive else f"dt = {sim.dt:g} s"
+    con.print(_summary_table(summ, f"cftlab run {sc.name} (seed {sim.seed}, {sim.integrator}, {how}, "
+                                   f"t_end = {sim.t_end:g} s)"))
     con.print(f"wrote {out_dir / 'result.nc'} and {out_dir / 'summary.json'} "
               f"(total {time.perf_counter() - t_start:.1f} s)")
     if figures:
@@ -647,6 +679,46 @@ def study_learning(scenario: ScenarioArg = "paper-learning",
 
 
 @app.command()
+def converge(scenario: ScenarioArg = "paper",
+             seed: Annotated[int | None, typer.Option(help="Seed (default: the scenario's).")] = None,
+             factor: Annotated[float | None, typer.Option(help="Tolerance divisor (adaptive, default 10) or step "
+                                                          "divisor (fixed step, default 2).")] = None,
+             record_every: Annotated[float | None, typer.Option(help="Recording interval of both runs (default "
+                                                                "1 ms where it divides the steps).")] = None,
+             set_: SetOpt = None,
+             out: Annotated[Path | None, typer.Option(help="Write convergence.json here.")] = None,
+             progress: Annotated[bool, typer.Option(help="Show progress bars.")] = True) -> None:
+    """Rerun with a tighter tolerance or a smaller step: the change of every headline metric and of e(t)."""
+    from rich.table import Table
+
+    from .convergence import convergence as check_convergence
+    from .errors import CftlabError, SimulationDiverged
+
+    try:
+        sc = _load(scenario, set_)
+        res = check_convergence(sc, seed, factor=factor, record_every=record_every, progress=progress)
+    except CftlabError as exc:
+        _fail(str(exc), 3 if isinstance(exc, SimulationDiverged) else 2)
+    ref = res["refinement"]
+    t = Table(title=f"convergence of {sc.name} (seed {res['seed']}, {res['integrator']}): {ref['base']} against "
+                    f"{ref['refined']}, records every {res['record_every']:g} s", header_style="bold")
+    for col in ("metric", "base", "refined", "change", "relative", "ok"):
+        t.add_column(col, justify="right" if col != "metric" else "left")
+    for r in res["metrics"]:
+        t.add_row(r["metric"], _fmt(r["base"]), _fmt(r["refined"]), _fmt(r["abs_change"]),
+                  "-" if r["rel_change"] is None else f"{r['rel_change']:.2%}", "yes" if r["passed"] else "NO")
+    con = _console()
+    con.print(t)
+    c = res["cost"]
+    con.print(f"max |Δe(t)| = {res['max_abs_de']:.3g} rad (at t = {res['max_abs_de_at']:g} s); wall time "
+              f"{c['base_wall_s']:.2f} s vs {c['refined_wall_s']:.2f} s; {res['criteria']}: "
+              f"{'passed' if res['passed'] else 'FAILED'}")
+    if out is not None:
+        _write_outputs(out, {"convergence.json": lambda p: p.write_text(json.dumps(res, indent=2) + "\n")})
+        con.print(f"wrote {out / 'convergence.json'}")
+
+
+@app.command()
 def claims(seeds: Annotated[str, typer.Option(help="Seeds, e.g. 0-4 or 1,4,7.")] = "0-4",
            markdown: Annotated[bool, typer.Option(help="Print the table as Markdown (README).")] = False,
            progress: Annotated[bool, typer.Option(help="Show progress bars.")] = False) -> None:
@@ -685,8 +757,24 @@ def scenarios() -> None:
         _console().print(f"{name}: {load_scenario(name).description}")
 
 
+def _one_line_warning(message: Any, category: type[Warning], filename: str, lineno: int, file: Any = None,
+                      line: str | None = None) -> None:
+    """cftlab's warnings as ``warning: <text>`` on stderr; others as Python prints them."""
+    import warnings
+
+    from .errors import CftlabWarning
+
+    if issubclass(category, CftlabWarning):
+        _console(stderr=True).print(f"[yellow]warning:[/] {message}", highlight=False, soft_wrap=True)
+    else:
+        sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+
 def main() -> None:
     """Entry point of the ``cftlab`` script."""
+    import warnings
+
+    warnings.showwarning = _one_line_warning
     app(prog_name="cftlab")
 
 

@@ -8,11 +8,14 @@ from __future__ import annotations
 
 __all__ = [
     "CftlabError",
+    "CftlabWarning",
     "ConfigError",
     "ResultError",
     "RuleError",
     "ScenarioError",
     "SimulationDiverged",
+    "StepSizeTooSmall",
+    "StiffnessWarning",
     "TopologyError",
 ]
 
@@ -89,3 +92,29 @@ class SimulationDiverged(CftlabError, FloatingPointError):
 
     def __reduce__(self) -> tuple[type, tuple[float, int, str, int | None, str]]:
         return (type(self), (self.t, self.robot, self.quantity, self.seed, self._detail))
+
+
+class StepSizeTooSmall(SimulationDiverged):
+    """An adaptive integrator could not meet its tolerance with any step above ``simulation.min_step``
+    although the state stayed finite (a singularity or a tolerance below round-off)."""
+
+    def __init__(self, t: float, min_step: float, seed: int | None = None) -> None:
+        self.t, self.robot, self.quantity, self.seed = t, -1, "step size", seed
+        self.min_step = min_step
+        self._detail = ""
+        where = f" (seed {seed})" if seed is not None else ""
+        CftlabError.__init__(self, f"integration stalled at t = {t:.6g} s{where}: the step size fell below "
+                                   f"simulation.min_step = {min_step:g} s with the error estimate above the tolerance "
+                                   "(loosen simulation.rtol/atol or check the model near this time)")
+
+    def __reduce__(self) -> tuple[type, tuple[float, float, int | None]]:  # type: ignore[override]
+        return (type(self), (self.t, self.min_step, self.seed))
+
+
+class CftlabWarning(UserWarning):
+    """Base class of cftlab's warnings (the command line prints them as one line)."""
+
+
+class StiffnessWarning(CftlabWarning):
+    """The integration is limited by stability, not accuracy: a fixed step beyond the method's stability limit,
+    or an adaptive method held in stiff stretches."""

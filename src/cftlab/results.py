@@ -30,6 +30,11 @@ __all__ = ["Result"]
 FORMAT = "cftlab-result/1"
 
 
+INTEGRATION_ATTRS = ("rtol", "atol", "steps_accepted", "steps_rejected", "step_min", "step_max", "rhs_evaluations",
+                     "stiff_stretches", "stiff_since", "stability_amplification_max", "stability_h_lambda_max",
+                     "stability_checked_at")
+
+
 class Result:
     """One simulated run. ``result.ds`` is the Dataset; ``result["e"]`` indexes it."""
 
@@ -86,6 +91,10 @@ class Result:
         out.update(summary(self.ds, **kwargs))
         if "wall_time_s" in self.ds.attrs:
             out["wall_time_s"] = float(self.ds.attrs["wall_time_s"])
+        for k in INTEGRATION_ATTRS:  # adaptive step statistics, or the fixed step's stability check
+            if k in self.ds.attrs:
+                v = self.ds.attrs[k]
+                out[k] = v.item() if hasattr(v, "item") else v
         return out
 
     def save(self, path: str | os.PathLike[str]) -> Path:

@@ -7,6 +7,7 @@ the unbatched run of its seed to round-off.
 
 from __future__ import annotations
 
+import json
 import sys
 import time as _time
 from collections.abc import Callable, Sequence
@@ -23,9 +24,11 @@ from .errors import ConfigError, RuleError, ScenarioError
 from .graph import GRAPH_CONVENTION
 from .results import FORMAT, Result
 
-__all__ = ["n_steps", "simulate", "simulate_batch", "simulate_batch_tolerant"]
+__all__ = ["n_steps", "record_times", "simulate", "simulate_batch", "simulate_batch_tolerant"]
 
 LEADER_KEYS = ("x0", "v0", "a0")
+STABILITY_CHECK_MAX = 50_000   # state size above which the fixed-step stability check is skipped (its Arnoldi
+                               # iteration costs hundreds of full evaluations per check)
 
 
 def _warm_io() -> None:
@@ -207,8 +210,14 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
         raise ValueError("simulate_batch: stream_to needs exactly one seed")
     model = sc.build()
     s = sc.simulation
-    n = n_steps(s.t_end, s.dt)
-    stride = n_steps(s.record_every, s.dt, "record_every")
+    if s.adaptive:
+        n = stride = 0
+        RT = record_times(s.t_end, s.record_every)
+        n_total = len(RT)
+    else:
+        n = n_steps(s.t_end, s.dt)
+        stride = n_steps(s.record_every, s.dt, "record_every")
+        n_total = model.n_records(0, n, stride, True)
     if model.leaders.has_table:
         try:
             model.leaders.tabulate(s.t_end, s.dt / 2)
@@ -222,7 +231,6 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
     per_record = lay.n_robots * (lay.n_rec + len(SIGNALS) * lay.dof) * 4 * len(seeds)
     if chunk_records is None:
         chunk_records = int(max(1, min(100, 2e8 / per_record)))
-    n_total = model.n_records(0, n, stride, True)
     if stream_to is None:
         _check_memory(n_total * per_record + 8 * X.size * 6, n_total, lay.n_robots, len(seeds))
     recs = _Records(model, chunk_records + 1 if stream_to is not None else n_total, len(seeds))
@@ -239,10 +247,15 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
 
     warm = threading.Thread(target=_warm_io, daemon=True)
     warm.start()
+    check_stab = _StabilityCheck(model, s) if (not s.adaptive and s.stability_check
+                                               and model.layout.size <= STABILITY_CHECK_MAX) else None
     t0 = _time.perf_counter()
     k = 0
     status = "interrupted"
+    stats = None
     try:
+        if s.adaptive:
+            stats = _integrate_adaptive(model, s, X, seeds, RT, chunk_records, recs, writer, bar, mode)
         while k < n:
             k1 = min(k + stride * chunk_records, n)
             final = k1 == n
@@ -261,6 +274,8 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
                 raise model.diverged(f * s.dt, X[b:b + 1], [seeds[b]])
             recs.add(ts, REC, RSIG, RLEAD, REC.shape[0])
             k = k1
+            if check_stab is not None:
+                check_stab(k * s.dt, X[0])
             if writer is not None:
                 writer.append(*recs.view())
                 recs.n = 0
@@ -276,8 +291,128 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
     if writer is not None:  # read lazily: the point of streaming is bounded memory
         return [Result.load(writer.path, lazy=True)]
     ts, rec, sig, lead = recs.view()
-    return [Result(_dataset(model, sc, ts, rec[:, b], sig[:, b], lead, seed, wall, toml_text, draws[b], len(seeds)))
-            for b, seed in enumerate(seeds)]
+    out = []
+    for b, seed in enumerate(seeds):
+        ds = _dataset(model, sc, ts, rec[:, b], sig[:, b], lead, seed, wall, toml_text, draws[b], len(seeds))
+        if stats is not None:
+            ds.attrs.update(stats[b])
+        if check_stab is not None and check_stab.worst is not None:
+            ds.attrs.update(stability_amplification_max=float(check_stab.worst[0]),
+                            stability_h_lambda_max=float(check_stab.worst[2]),
+                            stability_checked_at=float(check_stab.worst[1]))
+        out.append(Result(ds))
+    return out
+
+
+class _StabilityCheck:
+    """Warns once when a fixed step is beyond the method's stability region at a checked state.
+
+    The dominant eigenvalues λ of the closed loop's Jacobian come from
+    :meth:`cftlab.engine.assemble.System.dominant_eigenvalues` (Arnoldi over finite differences of one
+    step's size). The step is beyond the limit when ``|R(h λ)| > 1`` for the method's stability function R.
+    The check runs after every chunk of records (tens of evaluations of one sample), not at t = 0: there
+    x̂ = 0 exactly, and the observer's non-Lipschitz sig(Φ)^(1/2) makes a Jacobian meaningless."""
+
+    def __init__(self, model: Any, s: Any) -> None:
+        from .engine.tableau import stability_limit
+
+        self.model, self.s = model, s
+        self.limit = stability_limit(s.integrator)
+        self.worst: tuple[float, float, float] | None = None   # (max |R(h lambda)|, t, h|lambda|)
+        self.warned = False
+
+    def __call__(self, t: float, x: np.ndarray) -> None:
+        import warnings
+
+        from .engine.tableau import stability_function
+        from .errors import StiffnessWarning
+
+        if self.warned or not np.isfinite(x).all():
+            return
+        h = self.s.dt
+        lam = self.model.dominant_eigenvalues(t, x, h=h)
+        amp = np.abs(stability_function(self.s.integrator, h * lam))
+        j = int(np.argmax(amp))
+        worst = (float(amp[j]), t, float(abs(h * lam[j])))
+        if self.worst is None or worst[0] > self.worst[0]:
+            self.worst = worst
+        if amp[j] > 1.0 + 1e-3:
+            self.warned = True
+            z = h * lam[j]
+            warnings.warn(f"simulation.dt = {h:g} s is beyond the stability region of {self.s.integrator} at "
+                          f"t = {t:.3g} s: the closed loop has the mode lambda ~ {lam[j].real:.3g}"
+                          f"{lam[j].imag:+.3g}i 1/s, and |R(h lambda)| = {amp[j]:.3f} > 1 (h lambda = "
+                          f"{z.real:.2f}{z.imag:+.2f}i); round-off can grow there. Use dt <= "
+                          f"{0.9 * self.limit / abs(lam[j]):.2g} s or an adaptive integrator "
+                          '(simulation.integrator = "bs3" or "dopri5")', StiffnessWarning, stacklevel=4)
+
+
+def record_times(t_end: float, record_every: float) -> np.ndarray:
+    """The recorded times of an adaptive run: ``k * record_every`` up to ``t_end`` (and ``t_end`` itself)."""
+    k = int(np.floor(t_end / record_every * (1 + 1e-12)))
+    ts = np.arange(k + 1) * record_every
+    if t_end - ts[-1] > 1e-9 * max(1.0, t_end):
+        ts = np.append(ts, t_end)
+    else:
+        ts[-1] = t_end if abs(ts[-1] - t_end) <= 1e-9 * max(1.0, t_end) else ts[-1]
+    return ts
+
+
+def _integrate_adaptive(model, s, X: np.ndarray, seeds: list[int], RT: np.ndarray, chunk: int, recs: _Records,
+                        writer: Any, bar: Any, mode: str) -> list[dict[str, Any]]:
+    """Advance a batch with the embedded pair of ``s.integrator`` under error control, chunk by chunk of
+    recorded points; returns each sample's integration statistics (result attributes)."""
+    import warnings
+
+    from .engine.assemble import ADAPTIVE_STATE
+    from .errors import StepSizeTooSmall, StiffnessWarning
+
+    try:
+        ATOL = model.layout.per_block(s.atol, default=1e-8)
+    except ConfigError as exc:
+        raise ScenarioError("simulation.atol", str(exc)) from None
+    hmax = float(s.max_step) if s.max_step is not None else float(s.t_end)
+    ST = model.adaptive_state(X.shape[0], np.minimum(model.initial_step(0.0, X, s.rtol, ATOL), hmax))
+    col = {k: j for j, k in enumerate(ADAPTIVE_STATE)}
+    r = 0
+    while r < len(RT):
+        r1 = min(r + chunk, len(RT))
+        REC, RSIG, RLEAD, FAIL = model.run_adaptive(X, ST, RT, r, r1, float(s.t_end), float(s.rtol), ATOL, hmax,
+                                                    float(s.min_step), mode)
+        bad = np.flatnonzero(FAIL >= 0)
+        if bad.size:
+            b = int(bad[np.argmin(FAIL[bad])])
+            count = int(ST[b, col["next_record"]]) - r
+            recs.add(RT[r:], REC, RSIG, RLEAD, count)
+            if writer is not None and recs.n:
+                writer.append(*recs.view())
+            if np.isfinite(X[b]).all():
+                raise StepSizeTooSmall(float(FAIL[b]), float(s.min_step), seeds[b])
+            raise model.diverged(float(FAIL[b]), X[b:b + 1], [seeds[b]])
+        recs.add(RT[r:], REC, RSIG, RLEAD, r1 - r)
+        r = r1
+        if writer is not None:
+            writer.append(*recs.view())
+            recs.n = 0
+        bar(float(RT[r - 1]))
+    out = []
+    for b, seed in enumerate(seeds):
+        st = ST[b]
+        row = {"steps_accepted": int(st[col["accepted"]]), "steps_rejected": int(st[col["rejected"]]),
+               "step_min": float(st[col["h_min"]]), "step_max": float(st[col["h_max"]]),
+               "rhs_evaluations": int(st[col["evaluations"]]), "rtol": float(s.rtol),
+               "atol": json.dumps(s.atol) if isinstance(s.atol, dict) else float(s.atol),
+               "stiff_stretches": int(st[col["stiff_stretches"]])}
+        if row["stiff_stretches"]:
+            t_st = float(st[col["stiff_time"]])
+            row["stiff_since"] = t_st
+            warnings.warn(f"simulation (seed {seed}): from t = {t_st:.3g} s the steps of {s.integrator} stayed "
+                          f"limited by its stability region for 15+ steps in a row ({row['stiff_stretches']} "
+                          "stretch(es)): the problem is stiff there, so an explicit method pays in steps",
+                          StiffnessWarning, stacklevel=3)
+        out.append(row)
+    return out
+
 
 
 class _StreamWriter:
@@ -380,7 +515,7 @@ def _dataset(model, sc: Scenario, ts: np.ndarray, rec: np.ndarray, sig: np.ndarr
         "cftlab_version": __version__, "graph_convention": GRAPH_CONVENTION,
         "index_base": int(topo.index_base), "created": datetime.now(UTC).isoformat(timespec="seconds"),
         "wall_time_s": float(wall), "batch_size": int(batch),
-        "initial_state": "numpy.random.default_rng(seed): q ~ U(initial.q), then qd ~ U(initial.qd)",
+        "initial_state": _initial_text(sc),
     }
     coords: dict[str, Any] = {"time": np.asarray(ts, float), "robot": robots, "axis": np.arange(1, d + 1),
                               "leader": leaders}
@@ -396,6 +531,16 @@ def _dataset(model, sc: Scenario, ts: np.ndarray, rec: np.ndarray, sig: np.ndarr
         ds["Khat_norm"].attrs["long_name"] = "Frobenius norm of the RBF weights K_hat (simulation.record_khat = "\
                                              "true records K_hat itself)"
     return ds
+
+
+def _initial_text(sc: Scenario) -> str:
+    ini = sc.initial
+    parts = [f"{k} {'given row by row (initial.' + k + ')' if ini.explicit(k) else '~ U(initial.' + k + ')'}"
+             for k in ("q", "qd")]
+    text = "numpy.random.default_rng(seed): " + ", then ".join(parts)
+    extra = [k for k in ("xhat", "vhat", "ahat") if getattr(ini, k) is not None] + \
+        [f"controller.{k}" for k in ini.controller]
+    return text + ("; given: " + ", ".join(f"initial.{k}" for k in extra) if extra else "")
 
 
 def simulate_batch_tolerant(scenario: Scenario, seeds: Sequence[int], **kwargs: Any) -> dict[int, Result | str]:

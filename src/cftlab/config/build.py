@@ -64,13 +64,32 @@ def build_system(sc: Any, check_graph: bool = True) -> Any:
                   FixedTimeObserver(sc.observer), ctrl, Actuator(sc.actuator), dist, s.integrator, record)
 
 
-def sample_initial(sc: Any, seed: int | np.random.SeedSequence) -> tuple[np.ndarray, np.ndarray]:
-    """``(q0, qd0)`` drawn uniformly from ``initial.q`` and ``initial.qd`` (q first, then qd), shape (N, d)."""
+def sample_initial(sc: Any, seed: int | np.random.SeedSequence) -> tuple[Any, ...]:
+    """The initial state of one sample: ``(q0, qd0)`` of shape (N, d), then ``xi0`` (N, 3, d) and the controller
+    states ``{block: value}`` when the scenario gives them.
+
+    q0 and q̇0 are drawn uniformly from the ranges ``initial.q`` and ``initial.qd`` with
+    ``numpy.random.default_rng(seed)`` (q first, then q̇), or taken from their rows when given explicitly.
+    """
     from .. import registry
 
     rng = np.random.default_rng(seed)
+    ini = sc.initial
     N = sc.graph.n_robots
     d = registry.ROBOTS[sc.robots.model].dof
-    q0 = rng.uniform(sc.initial.q[0], sc.initial.q[1], size=(N, d))
-    qd0 = rng.uniform(sc.initial.qd[0], sc.initial.qd[1], size=(N, d))
-    return q0, qd0
+
+    def value(name: str) -> np.ndarray:
+        v = getattr(ini, name)
+        if ini.explicit(name):
+            return np.array(v, dtype=float)
+        return rng.uniform(v[0], v[1], size=(N, d))
+
+    q0 = value("q")
+    qd0 = value("qd")
+    if all(getattr(ini, k) is None for k in ("xhat", "vhat", "ahat")) and not ini.controller:
+        return q0, qd0
+    xi0 = np.zeros((N, 3, d))
+    for j, k in enumerate(("xhat", "vhat", "ahat")):
+        if getattr(ini, k) is not None:
+            xi0[:, j] = np.array(getattr(ini, k), dtype=float)
+    return q0, qd0, xi0, dict(ini.controller)

@@ -13,7 +13,7 @@ from pydantic import Field, PrivateAttr, ValidationError, ValidationInfo, create
 
 from .. import registry
 from ..engine.part import Config
-from ..engine.tableau import TABLEAUX
+from ..engine.tableau import ADAPTIVE, TABLEAUX
 from ..errors import RuleError
 from ..model.actuator import ActuatorConfig
 from ..model.disturbance import DisturbanceConfig
@@ -35,13 +35,23 @@ class SimulationCfg(Config):
     seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
     backend: str = "auto"
     record_khat: bool = False
+    rtol: PosFloat = 1e-6
+    atol: PosFloat | dict[str, PosFloat] = 1e-8
+    max_step: PosFloat | None = None
+    min_step: PosFloat = 1e-12
+    stability_check: bool = True
 
     @field_validator("integrator")
     @classmethod
     def _integrator(cls, v: str) -> str:
-        if v not in TABLEAUX:
-            raise ValueError(f"= {v!r}: expected one of {', '.join(repr(k) for k in TABLEAUX)}")
+        if v not in TABLEAUX and v not in ADAPTIVE:
+            raise ValueError(f"= {v!r}: expected one of {', '.join(repr(k) for k in (*TABLEAUX, *ADAPTIVE))}")
         return v
+
+    @property
+    def adaptive(self) -> bool:
+        """True for an error-controlled integrator (``dt`` is then not used)."""
+        return self.integrator in ADAPTIVE
 
     @field_validator("backend")
     @classmethod
@@ -82,17 +92,34 @@ class FormationCfg(Config):
     offsets: list[list[Finite]]
 
 
+Rows = list[list[Finite]]
+
+
 class InitialCfg(Config):
-    q: Pair = Field(default_factory=lambda: [-5.0, 5.0])
-    qd: Pair = Field(default_factory=lambda: [-0.2, 0.2])
+    """``initial``: q(0), q̇(0) drawn uniformly from ``[low, high]`` with the seed, or given row by row (one
+    row of d values per robot); optional initial observer estimates (rows, default 0) and controller states
+    (``controller = {block = value}``, a number, one value per robot, or the block's full shape)."""
+
+    q: Pair | Rows = Field(default_factory=lambda: [-5.0, 5.0])
+    qd: Pair | Rows = Field(default_factory=lambda: [-0.2, 0.2])
+    xhat: Rows | None = None
+    vhat: Rows | None = None
+    ahat: Rows | None = None
+    controller: dict[str, Any] = Field(default_factory=dict)
 
     @model_validator(mode="after")
     def _ordered(self) -> InitialCfg:
         for name in ("q", "qd"):
-            lo, hi = getattr(self, name)
-            if lo > hi:
-                raise RuleError(name, f"= [{lo}, {hi}]: expected [low, high] with low <= high")
+            v = getattr(self, name)
+            if not isinstance(v[0], list):
+                lo, hi = v
+                if lo > hi:
+                    raise RuleError(name, f"= [{lo}, {hi}]: expected [low, high] with low <= high")
         return self
+
+    def explicit(self, name: str) -> bool:
+        """True when ``name`` (q or qd) is given row by row rather than as a range."""
+        return isinstance(getattr(self, name)[0], list)
 
 
 class ControllerBase(HFNAConfig):
@@ -198,15 +225,34 @@ class ScenarioBase(Config):
             for key, v in tab.model_dump().items():
                 if isinstance(v, list) and len(v) not in (1, N):
                     return [(f"robots.{which}.{key}", f"{len(v)} values given; expected 1 or graph.n_robots = {N}")]
+        ini = self.initial  # type: ignore[attr-defined]
+        for name in ("q", "qd", "xhat", "vhat", "ahat"):
+            rows = getattr(ini, name)
+            if rows is None or (name in ("q", "qd") and not ini.explicit(name)):
+                continue
+            if len(rows) != N:
+                return [(f"initial.{name}", f"{len(rows)} rows given for graph.n_robots = {N}; expected one row "
+                         "per robot (or [low, high] for a seeded draw)" if name in ("q", "qd") else
+                         f"{len(rows)} rows given for graph.n_robots = {N}; expected one row per robot")]
+            for i, row in enumerate(rows):
+                if len(row) != d:
+                    return [(f"initial.{name}.{i}", f"= {row}: expected d = {d} values")]
         s = self.simulation
         from ..engine.tableau import n_steps
 
-        for what, span in (("t_end", s.t_end), ("record_every", s.record_every)):
+        if s.adaptive:  # dt is not used; records at k * record_every by dense output
+            py = [k for k, lc in enumerate(self.leaders) if lc.kind == "python"]  # type: ignore[attr-defined]
+            if py:
+                return [(f"leaders.{py[0]}.kind", f"= 'python' is tabulated on a fixed step grid; use a fixed-step "
+                         f"integrator (rk4, heun, euler), not simulation.integrator = {s.integrator!r}")]
+            if s.max_step is not None and s.min_step >= s.max_step:
+                return [("simulation.min_step", f"= {s.min_step}: expected < max_step = {s.max_step}")]
+        for what, span in (("t_end", s.t_end), ("record_every", s.record_every)) if not s.adaptive else ():
             try:
                 n_steps(span, s.dt, what)
             except Exception as exc:
                 return [("simulation", str(exc))]
-        if s.record_every < s.dt * (1 - 1e-9):
+        if not s.adaptive and s.record_every < s.dt * (1 - 1e-9):
             return [("simulation.record_every", f"= {s.record_every}: expected >= dt = {s.dt}")]
         if s.record_every > s.t_end * (1 + 1e-9):
             return [("simulation.record_every", f"= {s.record_every}: expected <= t_end = {s.t_end} (otherwise only "

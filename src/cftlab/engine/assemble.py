@@ -32,9 +32,9 @@ from numpy.typing import NDArray
 
 from ..errors import ConfigError, SimulationDiverged
 from .linalg import solve_default
-from .tableau import TABLEAUX, Tableau
+from .tableau import ADAPTIVE, TABLEAUX
 
-__all__ = ["ROBOTS_MODE_MIN", "SIGNALS", "StateLayout", "System"]
+__all__ = ["ADAPTIVE_STATE", "ROBOTS_MODE_MIN", "SIGNALS", "StateLayout", "System"]
 
 ROBOTS_MODE_MIN = 5000   # single samples of at least this many robots split their robots over threads
                          # (measured: 0.73x of serial at N = 1000, 1.2-1.5x at N = 10,000 on 2 cores)
@@ -159,6 +159,171 @@ if FAIL[b] < 0 and final and k1 % stride == 0:
     @RECORD@
 """
 
+# Integration state of a sample between calls of run_adaptive (columns of ST)
+ADAPTIVE_STATE = ("t", "h", "err_old", "accepted", "rejected", "h_min", "h_max", "stiff_run", "nonstiff_run",
+                  "stiff_since", "stiff_stretches", "evaluations", "next_record", "stiff_time")
+
+_ADAPTIVE = """\
+t = ST[b, 0]
+h = ST[b, 1]
+errold = ST[b, 2]
+r = int(ST[b, 12])
+FAIL[b] = -1.0
+if r < rlim:
+    ts = t
+    Y = x
+    DY = KS[0]
+    wsig = False
+    eval_one(ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K,
+             PL, PD, PO, PC, PA, PT, PN)
+    ST[b, 11] += 1
+    while r < rlim and r < nrt and RT[r] <= t:
+        ts = RT[r]
+        Y = x
+        DY = DZ
+        wsig = True
+        eval_one(ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K,
+                 PL, PD, PO, PC, PA, PT, PN)
+        r_ = r
+        r = r - rbase
+        @RECORD@
+        r = r_ + 1
+rejected = False
+while r < rlim and r < nrt:
+    if h > hmax:
+        h = hmax
+    tn = t + h
+    if t + 1.0001 * h >= tstop:
+        h = tstop - t
+        tn = tstop
+    for st in range(1, S + 1):
+        for j in range(n):
+            v = x[j]
+            for p in range(st):
+                a = TA[st, p]
+                if a != 0.0:
+                    v += h * a * KS[p, j]
+            Yb[j] = v
+        if st == istf:
+            for j in range(n):
+                Ys[j] = Yb[j]
+        ts = t + TC[st] * h if st < S else tn
+        Y = Yb
+        DY = KS[st]
+        wsig = False
+        eval_one(ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K,
+                 PL, PD, PO, PC, PA, PT, PN)
+    ST[b, 11] += S
+    acc = 0.0
+    for j in range(n):
+        ee = 0.0
+        for p in range(S + 1):
+            ee += TE[p] * KS[p, j]
+        sc = ATOL[j] + rtol * max(abs(x[j]), abs(Yb[j]))
+        qv = h * ee / sc
+        acc += qv * qv
+    err = math.sqrt(acc / n)
+    if not (err <= 1.0):
+        ST[b, 4] += 1
+        if math.isfinite(err):
+            h *= max(0.2, 0.9 * err ** (-kexp))
+        else:
+            h *= 0.25
+        rejected = True
+        if h < hmin:
+            FAIL[b] = t
+            if not math.isfinite(err):
+                for j in range(n):
+                    x[j] = Yb[j]
+            break
+        continue
+    nxt = r
+    while nxt < nrt and RT[nxt] <= tn:
+        nxt += 1
+    if nxt > rlim:
+        break
+    while r < nxt:
+        th = (RT[r] - t) / h
+        if th >= 1.0:
+            for j in range(n):
+                Yn[j] = Yb[j]
+        else:
+            for p in range(S + 1):
+                wp = 0.0
+                thp = th
+                for m_ in range(TP.shape[1]):
+                    wp += TP[p, m_] * thp
+                    thp *= th
+                W[p] = h * wp
+            for j in range(n):
+                v = x[j]
+                for p in range(S + 1):
+                    v += W[p] * KS[p, j]
+                Yn[j] = v
+        ts = RT[r]
+        Y = Yn
+        DY = DZ
+        wsig = True
+        eval_one(ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K,
+                 PL, PD, PO, PC, PA, PT, PN)
+        r_ = r
+        r = r - rbase
+        @RECORD@
+        r = r_ + 1
+    if istf >= 0:
+        num = 0.0
+        den = 0.0
+        for j in range(n):
+            u = KS[S, j] - KS[istf, j]
+            w_ = Yb[j] - Ys[j]
+            num += u * u
+            den += w_ * w_
+        if den > 0.0 and h * math.sqrt(num / den) > 0.98 * stab:
+            ST[b, 8] = 0.0
+            ST[b, 7] += 1
+            if ST[b, 7] == 15:
+                ST[b, 10] += 1
+                if ST[b, 10] == 1:
+                    ST[b, 13] = t
+        else:
+            ST[b, 8] += 1
+            if ST[b, 8] >= 6:
+                ST[b, 7] = 0.0
+    for j in range(n):
+        x[j] = Yb[j]
+        KS[0, j] = KS[S, j]
+    t = tn
+    moved = False
+    for i in range(N):
+        @PROJECT_ADAPTIVE@
+    if moved:  # the projection changed x: the first stage of the next step is evaluated again
+        ts = t
+        Y = x
+        DY = KS[0]
+        wsig = False
+        eval_one(ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K,
+                 PL, PD, PO, PC, PA, PT, PN)
+        ST[b, 11] += 1
+    ST[b, 3] += 1
+    if h < ST[b, 5]:
+        ST[b, 5] = h
+    if h > ST[b, 6]:
+        ST[b, 6] = h
+    fac = 0.9 * max(err, 1e-10) ** (-0.7 * kexp) * errold ** (0.4 * kexp)
+    fac = min(10.0, max(0.2, fac))
+    if rejected:
+        fac = min(fac, 1.0)
+    errold = max(err, 1e-4)
+    rejected = False
+    if t >= tstop:
+        break
+    h *= fac
+ST[b, 0] = t
+ST[b, 1] = h
+ST[b, 2] = errold
+ST[b, 12] = r
+"""
+
 _RECORD = """\
 for i in range(N):
     for k in range(D):
@@ -177,6 +342,8 @@ if b == 0:
                 RLEAD[r, kq, rr, k] = G[kq, rr, k]
 """
 
+_SCRATCH_NAMES = ("q", "qd", "xh", "vh", "ah", "e", "ed", "M0", "C0", "M", "C", "hn", "ht", "tau1", "tau2", "s", "nn",
+                  "psi", "rh", "qdd", "cst", "dcs", "work")
 _SCRATCH = ("q = np.empty(D); qd = np.empty(D); xh = np.empty(D); vh = np.empty(D); ah = np.empty(D); "
             "e = np.empty(D); ed = np.empty(D); M0 = np.empty((D, D)); C0 = np.empty((D, D)); "
             "M = np.empty((D, D)); C = np.empty((D, D)); hn = np.empty(D); ht = np.empty(D); tau1 = np.empty(D); "
@@ -265,6 +432,26 @@ class StateLayout:
                 v[k][...] = parts[k]
         return x
 
+    def block_names(self) -> tuple[str, ...]:
+        """Names of the state blocks: ``q``, ``qd``, ``xi`` and the controller's."""
+        return ("q", "qd", "xi", *(b.name for b in self.ctrl_blocks))
+
+    def per_block(self, values: float | dict[str, float], default: float | None = None) -> Arr:
+        """A flat vector holding ``values[block]`` on each block's entries (a number: on all of them)."""
+        if not isinstance(values, dict):
+            return np.full(self.size, float(values))
+        unknown = sorted(set(values) - set(self.block_names()))
+        if unknown:
+            raise ConfigError(f"{unknown[0]!r} is not a state block (blocks: {', '.join(self.block_names())})")
+        missing = [k for k in self.block_names() if k not in values]
+        if missing and default is None:
+            raise ConfigError(f"no value for the state block {missing[0]!r}")
+        out = np.empty(self.size)
+        v = self.unpack(out)
+        for k in self.block_names():
+            v[k][...] = float(values.get(k, default))
+        return out
+
     def locate(self, flat_index: int) -> tuple[str, int, str]:
         """``(quantity, robot, component)`` of an index into the flat state (0-based robot)."""
         d = self.dof
@@ -320,14 +507,16 @@ class System:
         offsets = np.ascontiguousarray(offsets, dtype=float)
         if offsets.shape != (N, d):
             raise ConfigError(f"formation.offsets: expected shape ({N}, {d}), got {offsets.shape}")
-        if integrator not in TABLEAUX:
-            raise ConfigError(f"simulation.integrator = {integrator!r}: expected one of {', '.join(TABLEAUX)}")
+        if integrator not in TABLEAUX and integrator not in ADAPTIVE:
+            raise ConfigError(f"simulation.integrator = {integrator!r}: expected one of "
+                              f"{', '.join([*TABLEAUX, *ADAPTIVE])}")
         self.topology, self.leaders = topology, leaders
         self.plant, self.nominal = plant, nominal
         self.offsets = offsets
         self.observer, self.controller = observer, controller
         self.actuator, self.disturbance = actuator, disturbance
-        self.tableau: Tableau = TABLEAUX[integrator]
+        self.adaptive = integrator in ADAPTIVE
+        self.tableau: Any = ADAPTIVE[integrator] if self.adaptive else TABLEAUX[integrator]
         rec = {"Khat": "norm"} if record is None else record
         self.layout = StateLayout(N, d, tuple(getattr(controller, "blocks", ())), rec)
         L = topology.laplacian_sparse().tocsr()
@@ -393,10 +582,16 @@ class System:
         src = src.replace("@NW@", str(work)).replace("@NRS@", str(lay.n_rec))
         src = _expand(src, "LEADER_CALLS", calls)
         src = _expand(src, "STEPS", steps)
+        src = _expand(src, "ADAPTIVE", _ADAPTIVE)
         src = _expand(src, "ROBOT", _ROBOT)
         src = _expand(src, "RECORD", record)
         src = _expand(src, "SCRATCH", _SCRATCH.replace("; ", "\n"))
-        src = _expand(src, "PROJECT", "ctrl_project(PC, i, x, oc + i * NC)" if self.has_projection else "pass")
+        src = src.replace("@SCRATCH_TUPLE@", "(" + ", ".join(_SCRATCH_NAMES) + ")")
+        src = _expand(src, "SCRATCH_UNPACK", ", ".join(_SCRATCH_NAMES) + " = SCR")
+        proj = self.has_projection
+        src = _expand(src, "PROJECT_ADAPTIVE", "if ctrl_project(PC, i, x, oc + i * NC):\n    moved = True" if proj
+                      else "pass")
+        src = _expand(src, "PROJECT", "ctrl_project(PC, i, x, oc + i * NC)" if proj else "pass")
         src = src.replace("@NC1@", str(max(lay.nc, 1))).replace("@NW1@", str(max(work, 1)))
         return src
 
@@ -483,6 +678,8 @@ class System:
         the state stopped being finite (-1: never).
         """
         self._check_state(X, "System.run")
+        if self.adaptive:
+            raise ValueError(f"System.run: {self.tableau.name} is adaptive; use System.run_adaptive")
         if X.dtype != np.float64 or not X.flags.c_contiguous:
             raise ValueError("System.run: X must be a C-contiguous float64 array (it is advanced in place)")
         B = X.shape[0]
@@ -523,6 +720,150 @@ class System:
             Fj = np.full(hi - lo, -1, dtype=np.int64)
             fn(Xj, int(k0), int(k1), float(h), int(stride), bool(final), hA, hB, cc, Rj, Sj, Lj, Fj, *consts)
             X[lo:hi], REC[:, lo:hi], RSIG[:, lo:hi], FAIL[lo:hi] = Xj, Rj, Sj, Fj
+            if lo == 0:
+                RLEAD[...] = Lj
+
+        with ThreadPoolExecutor(T) as pool:
+            list(pool.map(work, range(T)))
+        return REC, RSIG, RLEAD, FAIL
+
+    def spectral_radius(self, t: float, x: Arr, h: float | None = None, iterations: int = 30, seed: int = 0
+                        ) -> float:
+        """Estimate of the largest ``|lambda|`` of the Jacobian of :meth:`rhs` at ``(t, x)`` (one sample).
+
+        Power iteration on finite-difference products ``J v ~ (f(x + eps v) - f(x)) / eps``: every robot's
+        boundary layer, observer and plant are in ``J``, so this finds the fastest mode of the network. The
+        value is a lower bound that is sharp when one real eigenvalue dominates (the boundary layer's case).
+        With a step ``h`` the difference is taken over ``eps = h |f(x)|``, the size of one step's increment:
+        the observer's sig(Φ)^(1/2) and the controller's |ê|^(1/45 - 1) are not Lipschitz at 0, and an
+        infinitesimal difference there measures a slope that no step of size h sees.
+        """
+        x = np.asarray(x, dtype=float).reshape(-1)
+        f0 = self.rhs(t, x)
+        v = np.random.default_rng(seed).normal(size=x.size)
+        v /= np.linalg.norm(v)
+        eps = 1e-7 * max(1.0, float(np.linalg.norm(x)))
+        if h is not None:
+            eps = max(eps * 0.1, float(h) * float(np.linalg.norm(f0)))
+        est = 0.0
+        for _ in range(iterations):
+            w = (self.rhs(t, x + eps * v) - f0) / eps
+            nw = float(np.linalg.norm(w))
+            if not np.isfinite(nw) or nw == 0.0:
+                break
+            est = nw
+            v = w / nw
+        return est
+
+    def dominant_eigenvalues(self, t: float, x: Arr, h: float | None = None, k: int = 4) -> NDArray[np.complex128]:
+        """The ``k`` eigenvalues of largest modulus of the Jacobian of :meth:`rhs` at ``(t, x)`` (one sample).
+
+        Arnoldi iteration (``scipy.sparse.linalg.eigs``) on finite-difference products, the difference taken
+        over one step's increment as in :meth:`spectral_radius`; falls back to the power-iteration modulus
+        (as a real negative eigenvalue) when Arnoldi does not converge.
+        """
+        from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, LinearOperator, eigs
+
+        x = np.asarray(x, dtype=float).reshape(-1)
+        n = x.size
+        f0 = self.rhs(t, x)
+        eps = 1e-7 * max(1.0, float(np.linalg.norm(x)))
+        if h is not None:
+            eps = max(eps * 0.1, float(h) * float(np.linalg.norm(f0)))
+
+        def mv(v: Arr) -> Arr:
+            v = np.asarray(v, dtype=float).reshape(-1)
+            nv = float(np.linalg.norm(v))
+            if nv == 0.0:
+                return np.zeros(n)
+            return (self.rhs(t, x + (eps / nv) * v) - f0) * (nv / eps)
+
+        if n <= k + 2:
+            J = np.column_stack([mv(e) for e in np.eye(n)])
+            lam = np.linalg.eigvals(J)
+            return lam[np.argsort(-np.abs(lam))][:k]
+        op = LinearOperator((n, n), matvec=mv, dtype=float)
+        try:
+            lam = eigs(op, k=k, which="LM", tol=1e-3, maxiter=60, v0=np.random.default_rng(0).normal(size=n),
+                       return_eigenvectors=False)
+        except (ArpackNoConvergence, ArpackError):
+            return np.array([-self.spectral_radius(t, x, h=h)], dtype=complex)
+        return lam[np.argsort(-np.abs(lam))]
+
+    def adaptive_state(self, B: int, h0: float | Arr) -> Arr:
+        """Initial per-sample integration state of :meth:`run_adaptive` (columns :data:`ADAPTIVE_STATE`)."""
+        ST = np.zeros((B, len(ADAPTIVE_STATE)))
+        ST[:, 1] = h0
+        ST[:, 2] = 1e-4
+        ST[:, 5] = np.inf
+        return ST
+
+    def initial_step(self, t: float, X: Arr, rtol: float, ATOL: Arr) -> Arr:
+        """Per-sample first trial step (Hairer, Norsett & Wanner, Solving ODEs I, §II.4), from two evaluations."""
+        X = np.atleast_2d(X)
+        f0 = self.rhs(t, X)
+        sc = ATOL + rtol * np.abs(X)
+        d0 = np.sqrt(np.mean((X / sc) ** 2, axis=1))
+        d1 = np.sqrt(np.mean((f0 / sc) ** 2, axis=1))
+        h0 = np.where((d0 < 1e-5) | (d1 < 1e-5), 1e-6, 0.01 * d0 / np.maximum(d1, 1e-300))
+        f1 = self.rhs(t, X + h0[:, None] * f0)
+        d2 = np.sqrt(np.mean(((f1 - f0) / sc) ** 2, axis=1)) / h0
+        k = self.tableau.error_order + 1
+        big = np.maximum(d1, d2)
+        h1 = np.where(big <= 1e-15, np.maximum(1e-6, h0 * 1e-3), (0.01 / np.maximum(big, 1e-300)) ** (1.0 / k))
+        return np.minimum(100 * h0, h1)
+
+    def run_adaptive(self, X: Arr, ST: Arr, RT: Arr, rbase: int, rlim: int, tstop: float, rtol: float, ATOL: Arr,
+                     hmax: float, hmin: float, mode: str | None = None
+                     ) -> tuple[NDArray[np.float32], NDArray[np.float32], Arr, Arr]:
+        """Advance ``X`` (B, n) in place under error control, recording ``RT[rbase:rlim]`` by dense output.
+
+        ``ST`` (from :meth:`adaptive_state`) carries every sample's time, step and statistics across calls;
+        a call ends when every sample has recorded up to ``rlim`` (or failed). Returns ``(REC, RSIG, RLEAD,
+        FAIL)`` with ``rlim - rbase`` rows, and per sample the time at which the step fell below ``hmin``
+        (-1: never; X then holds the rejected trial state when it was not finite).
+        """
+        self._check_state(X, "System.run_adaptive")
+        if not self.adaptive:
+            raise ValueError(f"System.run_adaptive: {self.tableau.name} is a fixed-step method; use System.run")
+        if X.dtype != np.float64 or not X.flags.c_contiguous:
+            raise ValueError("System.run_adaptive: X must be a C-contiguous float64 array (it is advanced in place)")
+        B = X.shape[0]
+        if ST.shape != (B, len(ADAPTIVE_STATE)):
+            raise ValueError(f"System.run_adaptive: ST must have shape ({B}, {len(ADAPTIVE_STATE)})")
+        ATOL = np.ascontiguousarray(np.broadcast_to(np.asarray(ATOL, float), (self.layout.size,)))
+        lay = self.layout
+        nr = rlim - rbase
+        REC = np.zeros((nr, B, lay.n_robots, lay.n_rec), dtype=np.float32)
+        RSIG = np.zeros((nr, B, lay.n_robots, len(SIGNALS), lay.dof), dtype=np.float32)
+        RLEAD = np.zeros((nr, len(self.leaders), 3, lay.dof))
+        FAIL = np.full(B, -1.0)
+        tab = self.tableau
+        targs = (np.ascontiguousarray(tab.A), np.ascontiguousarray(tab.e), np.ascontiguousarray(tab.c),
+                 np.ascontiguousarray(tab.P), 1.0 / (tab.error_order + 1), int(tab.stiff_stage),
+                 float(tab.stability_limit))
+        RT = np.ascontiguousarray(RT, dtype=float)
+        fn = self.kernel.run_adaptive
+        consts = self._consts()
+        head = (RT, int(rbase), int(rlim), float(tstop), float(rtol), ATOL, float(hmax), float(hmin), *targs)
+        mode = mode or self.choose_mode(B)
+        T = min(self.threads(), B) if mode == "samples" else 1
+        if T <= 1:
+            fn(X, ST, *head, REC, RSIG, RLEAD, FAIL, *consts)
+            return REC, RSIG, RLEAD, FAIL
+        from concurrent.futures import ThreadPoolExecutor
+
+        bounds = [(B * j) // T for j in range(T + 1)]
+
+        def work(j: int) -> None:
+            lo, hi = bounds[j], bounds[j + 1]
+            Xj, Sj = np.ascontiguousarray(X[lo:hi]), np.ascontiguousarray(ST[lo:hi])
+            Rj = np.zeros((nr, hi - lo, lay.n_robots, lay.n_rec), dtype=np.float32)
+            Gj = np.zeros((nr, hi - lo, lay.n_robots, len(SIGNALS), lay.dof), dtype=np.float32)
+            Lj = np.zeros_like(RLEAD)
+            Fj = np.full(hi - lo, -1.0)
+            fn(Xj, Sj, *head, Rj, Gj, Lj, Fj, *consts)
+            X[lo:hi], ST[lo:hi], REC[:, lo:hi], RSIG[:, lo:hi], FAIL[lo:hi] = Xj, Sj, Rj, Gj, Fj
             if lo == 0:
                 RLEAD[...] = Lj
 
@@ -575,9 +916,10 @@ class System:
                 k.record_one(k1 // stride - r0, 0, x, SG, Gs[0], REC, RSIG, RLEAD, *consts[:5], consts[11])
 
     # ------------------------------------------------------------------ initial state and errors
-    def initial_state(self, q0: Arr, qd0: Arr, xi0: Arr | None = None) -> Arr:
+    def initial_state(self, q0: Arr, qd0: Arr, xi0: Arr | None = None, ctrl0: dict[str, Any] | None = None) -> Arr:
         """Flat state with the given joint state; observers (unless ``xi0`` is given) and the controller
-        state start at 0 (docs/model.md §9)."""
+        state (unless ``ctrl0 = {block: value}`` gives a block: a number, one value per robot, or the block's
+        full shape per robot) start at 0 (docs/model.md §9)."""
         q0 = np.asarray(q0, dtype=float)
         N, d = self.n_robots, self.dof
         for name, v in (("q0", q0), ("qd0", np.asarray(qd0, dtype=float))):
@@ -588,6 +930,22 @@ class System:
         parts = {"q": q0, "qd": np.asarray(qd0, dtype=float)}
         if xi0 is not None:
             parts["xi"] = np.asarray(xi0, dtype=float)
+        shapes = {b.name: b.shape for b in self.layout.ctrl_blocks}
+        for name, v in (ctrl0 or {}).items():
+            if name not in shapes:
+                raise ConfigError(f"initial.controller.{name}: the controller {type(self.controller).__name__} has "
+                                  f"no state block {name!r} (blocks: {', '.join(shapes) or 'none'})")
+            a = np.asarray(v, dtype=float)
+            full = (N, *shapes[name])
+            if a.shape == (N,) and shapes[name]:
+                a = a.reshape((N,) + (1,) * len(shapes[name]))
+            try:
+                parts[name] = np.broadcast_to(a, full)
+            except ValueError:
+                raise ConfigError(f"initial.controller.{name}: shape {a.shape} does not fit the block's {full} "
+                                  "(a number, one value per robot, or the full shape)") from None
+            if not np.isfinite(parts[name]).all():
+                raise ConfigError(f"initial.controller.{name}: expected finite numbers")
         return self.layout.pack(parts, q0.shape[:-2])
 
     def diverged(self, t: float, x: Arr, sample_ids: list[int] | None = None) -> SimulationDiverged:

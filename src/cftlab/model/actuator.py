@@ -81,7 +81,7 @@ def actuate(P, tau):
         elif tau - P.delta_l <= 0.0:
             out = slope(P.left, tau) * (tau - P.delta_l)
         else:
-            out = 0.0
+            out = 0.0 * tau  # 0 inside the deadzone; a NaN torque stays NaN (and is reported, not hidden)
     if out > P.limit:
         out = P.limit
     elif out < -P.limit:

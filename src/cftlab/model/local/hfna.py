@@ -199,8 +199,10 @@ def control(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
 @law
 def project(P, i, x, o):
     """Projection method after every step (docs/model.md §6.7): robot i's K_hat (at ``x[o:o + m d]``) back
-    onto ||K_hat||_F <= khat_max and varpi_hat (at ``x[o + m d]``) onto varpi_hat <= varpi_max."""
+    onto ||K_hat||_F <= khat_max and varpi_hat (at ``x[o + m d]``) onto varpi_hat <= varpi_max. Returns
+    whether it changed anything."""
     nk = P.nk
+    moved = False
     acc = 0.0
     for j in range(nk):
         acc += x[o + j] * x[o + j]
@@ -208,8 +210,11 @@ def project(P, i, x, o):
         f = P.khat_max / math.sqrt(acc)
         for j in range(nk):
             x[o + j] *= f
+        moved = True
     if x[o + nk] > P.varpi_max:
         x[o + nk] = P.varpi_max
+        moved = True
+    return moved
 
 
 class HFNAController(Part):

@@ -1,0 +1,113 @@
+r"""Convergence evidence for one run: the same scenario and seed again with a tighter tolerance or a smaller step.
+
+``convergence(sc, seed)`` runs the scenario as given and a refined run: an adaptive integrator with
+``rtol`` and ``atol`` divided by ``factor`` (default 10), a fixed step with ``dt`` divided by ``factor``
+(default 2). Both record on a fine grid (``record_every``, default 1 ms when it divides the step),
+so settling times resolve to it. It reports every headline metric of both runs, with their absolute
+and relative change, and the largest difference of :math:`e_i(t)` over the run. The criteria of the
+README ("Numerical trust") are checked: metrics change by < 1 % (or by less than :data:`ABS_FLOOR`), times by
+< 2 ms.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+__all__ = ["ABS_FLOOR", "METRICS", "TIME_METRICS", "convergence"]
+
+ABS_FLOOR = 1e-6   # rad, rad/s, N m: a change below it passes (the observer's error floor is set by the step)
+
+TIME_METRICS = ("observer_time", "observer_time_x", "observer_time_v", "tracking_time", "tracking_time_fine")
+METRICS = (*TIME_METRICS, "final_max_abs_e", "final_max_abs_ed", "final_max_abs_xtilde", "peak_abs_tau",
+           "peak_abs_tau_after", "final_varpi_max")
+
+
+def _grid(sc: Any, record_every: float | None, steps: list[float]) -> float:
+    """The fine record grid: ``record_every`` if given, else 1 ms when it is a whole multiple of every step."""
+    if record_every is not None:
+        return float(record_every)
+    fine = min(1e-3, sc.simulation.record_every)
+    for h in steps:
+        k = round(fine / h)
+        if k < 1 or abs(k * h - fine) > 1e-9 * fine:
+            return float(sc.simulation.record_every)
+    return fine
+
+
+def convergence(scenario: Any, seed: int | None = None, factor: float | None = None,
+                record_every: float | None = None, progress: bool = False) -> dict[str, Any]:
+    """Run ``scenario`` and its refinement; returns ``{"base", "refined", "metrics", "max_abs_de", "passed", ...}``.
+
+    Parameters
+    ----------
+    scenario : Scenario or str
+    seed : int, optional
+        Default: the scenario's ``simulation.seed``.
+    factor : float, optional
+        Tolerance divisor (adaptive, default 10) or step divisor (fixed step, default 2; must give a step that
+        still divides ``t_end``).
+    record_every : float, optional
+        Recording interval of both runs (default 1 ms when possible).
+    """
+    from .config import load_scenario
+    from .simulation import simulate
+
+    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    s = sc.simulation
+    seed = s.seed if seed is None else int(seed)
+    if s.adaptive:
+        f = 10.0 if factor is None else float(factor)
+        atol = {k: v / f for k, v in s.atol.items()} if isinstance(s.atol, dict) else s.atol / f
+        refine = {"simulation.rtol": s.rtol / f, "simulation.atol": atol}
+        what = {"kind": "tolerance", "base": {"rtol": s.rtol, "atol": s.atol},
+                "refined": {"rtol": s.rtol / f, "atol": atol}}
+        steps: list[float] = []
+    else:
+        f = 2.0 if factor is None else float(factor)
+        refine = {"simulation.dt": s.dt / f}
+        what = {"kind": "step", "base": {"dt": s.dt}, "refined": {"dt": s.dt / f}}
+        steps = [s.dt, s.dt / f]
+    if not (f > 1 and math.isfinite(f)):
+        from .errors import ConfigError
+
+        raise ConfigError(f"factor = {factor}: expected a number > 1")
+    rec = _grid(sc, record_every, steps)
+    base_sc = sc.with_overrides({"simulation.record_every": rec})
+    ref_sc = base_sc.with_overrides(refine)
+    a = simulate(base_sc, seed, progress=progress)
+    b = simulate(ref_sc, seed, progress=progress)
+    sa, sb = a.summary(), b.summary()
+    rows = []
+    ok = True
+    for m in METRICS:
+        va, vb = sa.get(m), sb.get(m)
+        if va is None and vb is None:
+            rows.append({"metric": m, "base": None, "refined": None, "abs_change": 0.0, "rel_change": 0.0,
+                         "passed": True})
+            continue
+        if va is None or vb is None:
+            rows.append({"metric": m, "base": va, "refined": vb, "abs_change": None, "rel_change": None,
+                         "passed": False})
+            ok = False
+            continue
+        d = abs(float(va) - float(vb))
+        rel = d / abs(float(vb)) if vb else (0.0 if d == 0 else math.inf)
+        passed = d < 2e-3 + 1e-12 if m in TIME_METRICS else (rel < 0.01 or d < ABS_FLOOR)
+        ok = ok and passed
+        rows.append({"metric": m, "base": va, "refined": vb, "abs_change": d, "rel_change": rel, "passed": passed})
+    ea = a.ds["e"].values.astype(float)
+    eb = b.ds["e"].values.astype(float)
+    de = float(np.abs(ea - eb).max())
+    t_worst = float(a.ds["time"].values[int(np.abs(ea - eb).max(axis=(1, 2)).argmax())])
+    cost = {"base_wall_s": float(a.ds.attrs["wall_time_s"]), "refined_wall_s": float(b.ds.attrs["wall_time_s"])}
+    for key in ("steps_accepted", "steps_rejected", "rhs_evaluations"):
+        if key in a.ds.attrs:
+            cost[f"base_{key}"] = int(a.ds.attrs[key])
+            cost[f"refined_{key}"] = int(b.ds.attrs[key])
+    return {"scenario": sc.name, "seed": seed, "integrator": s.integrator, "refinement": what, "factor": f,
+            "record_every": rec, "metrics": rows, "max_abs_de": de, "max_abs_de_at": t_worst, "cost": cost,
+            "criteria": f"metrics change < 1 % (or < {ABS_FLOOR:g} in absolute terms), times < 2 ms",
+            "passed": bool(ok)}

@@ -1,0 +1,250 @@
+"""Error-controlled integration (dopri5, bs3) in the compiled engine, the fixed step's stability check, explicit
+initial states and the convergence check (issue: results you can trust numerically).
+
+References are independent of the code under test: the embedded pairs' order conditions (Butcher), a
+fine fixed-step RK4 run, and the exact initial values a scenario gives. Bitwise checks (chunking, batching,
+the record grid) are properties: the step sequence must not depend on them.
+"""
+
+import json
+import math
+import warnings
+from typing import Any, ClassVar, NamedTuple
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import cftlab as cft
+from cftlab.cli import app
+from cftlab.engine.part import Config, Part
+from cftlab.engine.tableau import ADAPTIVE, stability_function
+from cftlab.errors import ScenarioError, SimulationDiverged, StepSizeTooSmall, StiffnessWarning
+
+SHORT = {"simulation.t_end": 0.3, "simulation.record_every": 0.01}
+
+
+def _paper(**over: Any):
+    return cft.load_scenario("paper").with_overrides({**SHORT, **over})
+
+
+# ------------------------------------------------------------------ the tables
+@pytest.mark.parametrize("name", list(ADAPTIVE))
+def test_embedded_pairs_satisfy_their_order_conditions(name):
+    t = ADAPTIVE[name]
+    S = t.stages
+    A, c = t.A[:S, :S], t.c[:S]
+    b, bhat = t.b[:S], (t.b + t.e)[:S + 1]
+    # propagated solution: order conditions up to order 4 (5 for dopri5: the order-5 set is checked by the
+    # step-size behaviour below); embedded solution b - e (the error weights) to its own order
+    conds = [lambda w, A_=A, c_=c: w.sum() - 1, lambda w, c_=c: w @ c_ - 1 / 2,
+             lambda w, c_=c: w @ c_**2 - 1 / 3, lambda w, A_=A, c_=c: w @ (A_ @ c_) - 1 / 6]
+    if t.order >= 4:
+        conds += [lambda w, c_=c: w @ c_**3 - 1 / 4, lambda w, A_=A, c_=c: w @ (c_ * (A_ @ c_)) - 1 / 8,
+                  lambda w, A_=A, c_=c: w @ (A_ @ c_**2) - 1 / 12, lambda w, A_=A, c_=c: w @ (A_ @ (A_ @ c_)) - 1 / 24]
+    for f in conds:
+        assert abs(f(b)) < 1e-14
+    # embedded weights over the S + 1 stages (FSAL): order error_order
+    Af, cf = t.A, t.c
+    w = bhat
+    emb = [w.sum() - 1, w @ cf - 1 / 2]
+    if t.error_order >= 3:
+        emb += [w @ cf**2 - 1 / 3, w @ (Af @ cf) - 1 / 6]
+    if t.error_order >= 4:
+        emb += [w @ cf**3 - 1 / 4, w @ (cf * (Af @ cf)) - 1 / 8, w @ (Af @ cf**2) - 1 / 12,
+                w @ (Af @ (Af @ cf)) - 1 / 24]
+    assert max(abs(x) for x in emb) < 1e-14
+    assert np.allclose(t.P.sum(axis=1), t.b)          # the dense output ends at the step's solution
+    assert abs(abs(stability_function(name, -t.stability_limit)[0]) - 1) < 2e-3
+
+
+# ------------------------------------------------------------------ the engine
+@pytest.fixture(scope="module")
+def reference():
+    """Fine fixed-step RK4 (dt = 1e-5) of the first 0.3 s: the reference for the adaptive runs."""
+    return cft.simulate(_paper(**{"simulation.dt": 1e-5}), seed=0, progress=False).ds
+
+
+@pytest.mark.parametrize("name", ["dopri5", "bs3"])
+def test_error_decreases_with_the_tolerance(reference, name):
+    """Global error of q over 0.3 s against fine RK4. Measured: at rtol >= 1e-5 dopri5 runs near its stability
+    limit in the boundary layer (stiff stretches) and its global error stays near 7e-4 (local control does
+    not bound it there); from 1e-6 on both pairs are below 1e-5 and reach the float32 floor at 1e-7."""
+    errs = []
+    for rtol in (1e-4, 1e-6, 1e-7):
+        sc = _paper(**{"simulation.integrator": name, "simulation.rtol": rtol, "simulation.atol": rtol * 1e-2})
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", StiffnessWarning)
+            ds = cft.simulate(sc, seed=0, progress=False).ds
+        errs.append(float(np.abs(ds["q"].values.astype(float) - reference["q"].values).max()))
+    # q ~ 5 rad is recorded in float32 (ulp 4.8e-7), which floors the last error
+    assert errs[0] > 10 * errs[1] and errs[1] >= errs[2], errs
+    assert errs[0] < 2e-3 and errs[1] < 1e-5 and errs[2] <= 5e-7, errs
+
+
+def test_steps_do_not_depend_on_chunks_batches_or_the_record_grid():
+    sc = _paper(**{"simulation.integrator": "bs3"})
+    a = cft.simulate(sc, seed=0, progress=False).ds
+    b = cft.simulate(sc, seed=0, progress=False, chunk_records=7).ds
+    c = cft.simulate_batch(sc, [3, 0, 5], progress=False)
+    d = cft.simulate(sc, seed=0, progress=False, record_every=0.002).ds
+    for other in (b, c[1].ds, d.isel(time=slice(None, None, 5))):
+        np.testing.assert_array_equal(a["q"].values, other["q"].values)
+        np.testing.assert_array_equal(a["tau"].values, other["tau"].values)
+    assert c[0].ds.attrs["steps_accepted"] != c[1].ds.attrs["steps_accepted"]   # per-sample step sizes
+    assert a.attrs["steps_accepted"] == c[1].ds.attrs["steps_accepted"]
+
+
+def test_statistics_in_attributes_and_summary():
+    r = cft.simulate(_paper(**{"simulation.integrator": "bs3", "simulation.max_step": 1e-3}), seed=0, progress=False)
+    a = r.ds.attrs
+    assert a["steps_accepted"] > 300 and a["steps_rejected"] >= 0
+    assert 0 < a["step_min"] <= a["step_max"] <= 1e-3 * (1 + 1e-12)
+    assert a["rhs_evaluations"] >= 3 * a["steps_accepted"]
+    s = r.summary()
+    for k in ("steps_accepted", "steps_rejected", "step_min", "step_max", "rtol", "atol"):
+        assert k in s
+    assert r.ds["time"].values[-1] == 0.3 and len(r.ds["time"]) == 31
+
+
+def test_large_initial_errors_blow_up_rk4_but_not_the_adaptive_solver():
+    """Magnitude 10^2 of the fixed-time study: RK4 at 5e-4 diverges in a few steps (the sig(Phi)^2 term);
+    dopri5 rejects the non-finite and unstable trial steps and goes on with smaller ones."""
+    from cftlab.study import _initial
+
+    sc = _paper(**{"simulation.t_end": 0.05})
+    draw = _initial(sc.build(), 100.0)
+    with pytest.raises(SimulationDiverged):
+        cft.simulate(sc, seed=0, progress=False, initial=draw)
+    ada = sc.with_overrides({"simulation.integrator": "dopri5"})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", StiffnessWarning)
+        r = cft.simulate(ada, seed=0, progress=False, initial=draw)
+    assert np.isfinite(r.ds["q"].values).all()
+    assert r.ds.attrs["step_min"] < 1e-5
+
+
+class NanParams(NamedTuple):
+    t_bad: float
+
+
+@cft.law
+def nan_law(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
+    d = q.shape[0]
+    for k in range(d):
+        s[k] = e[k]
+        nn[k] = 0.0
+        tau1[k] = -100.0 * e[k] - 20.0 * ed[k]
+        tau2[k] = h0[k] if t < P.t_bad else math.nan   # a singular law: NaN from t_bad on
+    for k in range(c.shape[0]):
+        dc[k] = 0.0
+
+
+class NanController(Part):
+    Config = type("NanConfig", (Config,), {"__annotations__": {"t_bad": float}, "t_bad": 0.05})
+    laws: ClassVar[dict[str, Any]] = {"control": nan_law}
+
+    def __init__(self, cfg: Any, *, n_robots: int, dof: int) -> None:
+        self.cfg = cfg
+
+    def params(self) -> NanParams:
+        return NanParams(float(self.cfg.t_bad))
+
+
+cft.register_controller("test-nan", NanController, table="nan")
+
+
+def test_divergence_is_reported_only_below_the_step_floor():
+    """A law that turns NaN at t = 0.05: every trial step across it is rejected and halved, down to the floor;
+    then the time, robot and quantity are named. Also with the deadzone, which must not hide a NaN torque."""
+    for act in ("none", "deadzone"):
+        sc = _paper(**{"simulation.integrator": "dopri5", "controller.kind": "test-nan", "simulation.min_step": 1e-9,
+                       "actuator.kind": act})
+        with pytest.raises(SimulationDiverged,
+                           match=r"diverged at t = 0\.05\d* s \(seed 0\): (q|qd) of robot \d+ is not finite"):
+            cft.simulate(sc, seed=0, progress=False)
+    with pytest.raises(SimulationDiverged, match=r"diverged at t = 0\.05"):   # the fixed step too
+        cft.simulate(_paper(**{"controller.kind": "test-nan"}), seed=0, progress=False)
+
+
+def test_a_tolerance_below_round_off_stalls_with_a_named_error():
+    sc = _paper(**{"simulation.integrator": "dopri5", "simulation.rtol": 1e-16, "simulation.atol": 1e-20,
+                   "simulation.min_step": 1e-7})
+    with pytest.raises(StepSizeTooSmall, match=r"integration stalled at t = .* simulation.min_step = 1e-07 s"):
+        cft.simulate(sc, seed=0, progress=False)
+
+
+def test_stiff_stretches_are_detected():
+    sc = _paper(**{"simulation.integrator": "dopri5", "simulation.t_end": 0.5})
+    with pytest.warns(StiffnessWarning, match="stayed limited by its stability region"):
+        r = cft.simulate(sc, seed=0, progress=False)
+    assert r.ds.attrs["stiff_stretches"] >= 1 and 0 < r.ds.attrs["stiff_since"] < 0.5
+
+
+def test_fixed_step_beyond_the_stability_region_warns():
+    """RK4 at the paper's former 5e-4 s leaves its stability region (|R(h lambda)| > 1); 2e-4 s does not."""
+    with pytest.warns(StiffnessWarning, match=r"beyond the stability region of rk4 .* \|R\(h lambda\)\| = "):
+        cft.simulate("paper", seed=0, dt=5e-4, t_end=3.5, progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", StiffnessWarning)
+        r = cft.simulate("paper", seed=0, dt=2e-4, t_end=3.0, progress=False)
+    assert r.ds.attrs["stability_amplification_max"] < 1.0
+
+
+def test_atol_per_block_and_its_errors():
+    sc = _paper(**{"simulation.integrator": "bs3", "simulation.atol": {"q": 1e-9, "xi": 1e-7}})
+    r = cft.simulate(sc, seed=0, progress=False)
+    assert json.loads(r.ds.attrs["atol"]) == {"q": 1e-9, "xi": 1e-7}
+    bad = _paper(**{"simulation.integrator": "bs3", "simulation.atol": {"Kh": 1e-9}})
+    with pytest.raises(ScenarioError, match=r"simulation.atol: 'Kh' is not a state block \(blocks: q, qd, xi, Khat"):
+        cft.simulate(bad, seed=0, progress=False)
+
+
+def test_python_leaders_need_a_fixed_step():
+    with pytest.raises(ScenarioError, match=r"leaders.0.kind = 'python' is tabulated on a fixed step grid"):
+        cft.load_scenario("paper", ['leaders.0={kind = "python", target = "math:sin"}',
+                                    'simulation.integrator="dopri5"'], allow_python=True)
+
+
+# ------------------------------------------------------------------ explicit initial state
+def test_explicit_initial_state_is_used_exactly():
+    q = [[0.1 * i, -0.05 * i] for i in range(10)]
+    sc = _paper(**{"initial.q": q, "initial.xhat": [[1.0, 2.0]] * 10, "initial.controller": {"varpi": 0.5},
+                   "simulation.t_end": 0.01})
+    r = cft.simulate(sc, seed=123, progress=False).ds
+    np.testing.assert_array_equal(r["q"].values[0], np.float32(q))
+    assert np.all(r["xhat"].values[0, :, 0] == 1.0) and np.all(r["xhat"].values[0, :, 1] == 2.0)
+    assert np.all(r["varpi"].values[0] == 0.5)
+    lo, hi = -0.2, 0.2   # qd still drawn from its range with the seed
+    assert np.all((r["qd"].values[0] >= lo) & (r["qd"].values[0] <= hi))
+    assert "initial.q" in r.attrs["initial_state"] and "controller.varpi" in r.attrs["initial_state"]
+    # the draw is the one of the seed: q given, qd the first draw of default_rng(123)
+    np.testing.assert_allclose(r["qd"].values[0], np.random.default_rng(123).uniform(lo, hi, (10, 2)), rtol=1e-6)
+
+
+def test_explicit_initial_state_errors():
+    with pytest.raises(ScenarioError, match=r"initial.q: 3 rows given for graph.n_robots = 10"):
+        _paper(**{"initial.q": [[0.0, 0.0]] * 3})
+    with pytest.raises(ScenarioError, match=r"initial.vhat.1 = \[0.0\]: expected d = 2 values"):
+        _paper(**{"initial.vhat": [[0.0, 0.0], [0.0]] + [[0.0, 0.0]] * 8})
+    sc = _paper(**{"initial.controller": {"theta": 1.0}})
+    with pytest.raises(cft.errors.ConfigError, match=r"initial.controller.theta: .* no state block 'theta'"):
+        cft.simulate(sc, seed=0, progress=False)
+
+
+# ------------------------------------------------------------------ convergence check
+def test_converge_command_and_run_convergence(tmp_path):
+    r = CliRunner().invoke(app, ["converge", "paper", "--set", "simulation.t_end=1.0", "--set", "simulation.dt=2e-4",
+                                 "--no-progress", "--out", str(tmp_path / "c")], env={"COLUMNS": "200"})
+    assert r.exit_code == 0, r.output
+    res = json.loads((tmp_path / "c" / "convergence.json").read_text())
+    assert res["refinement"] == {"kind": "step", "base": {"dt": 2e-4}, "refined": {"dt": 1e-4}}
+    assert res["record_every"] == 1e-3 and res["passed"] and res["max_abs_de"] < 1e-3
+    assert {m["metric"] for m in res["metrics"]} >= {"observer_time", "tracking_time", "final_max_abs_e"}
+    r2 = CliRunner().invoke(app, ["run", "paper", "--t-end", "1", "--convergence", "--no-progress", "--set",
+                                  "simulation.integrator=\"bs3\"", "--out", str(tmp_path / "r")])
+    assert r2.exit_code == 0, r2.output
+    summ = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert summ["convergence"]["refinement"]["kind"] == "tolerance"
+    assert summ["convergence"]["refinement"]["refined"]["rtol"] == pytest.approx(1e-7)
+    assert summ["steps_accepted"] > 0 and "convergence check" in r2.output
