@@ -8,7 +8,8 @@ and every target of the issue next to the measured value with "met" / "not met".
 
 Cases (full mode; ``--short`` uses much shorter horizons and smaller batches):
 
-1. ``paper``      the paper scenario (N = 10, 15 s, RK4, h = 5e-4): ``cft.simulate`` after a warm-up call in the
+1. ``paper``      the paper scenario at the paper's step (N = 10, 15 s, RK4, h = 5e-4; the packaged default is
+                  2e-4 since issue 10): ``cft.simulate`` after a warm-up call in the
                   same process, and ``System.run`` alone over all 30000 steps;
 2. ``numpy``      ``tests/reference/paper_loop.py`` (``ReferenceLoop``, RK4) on the paper scenario for 0.5 s;
 3. ``gen-N``      generated networks ``generate(K, 10)`` for N = 100, 1000, 10000 (2000 / 1000 / 200 steps);
@@ -18,7 +19,7 @@ Cases (full mode; ``--short`` uses much shorter horizons and smaller batches):
 6. ``batch2-loaded``  the same with the other core busy (a ``while True: pass`` subprocess, killed after);
 7. ``compile``    the first ``cft.simulate("paper", t_end=0.01)`` of a process with an empty
                   ``CFTLAB_CACHE_DIR`` (cold compile), then a second process with the same directory (cache hit);
-8. ``cli``        ``cftlab run paper --out TMP --no-progress`` warm (after one run that fills the cache) and
+8. ``cli``        ``cftlab run paper --out TMP --no-progress --dt 5e-4`` warm (after one run that fills the cache) and
                   ``python -X importtime -c "import cftlab.cli"``.
 
 Timed quantities are repeated (full: 3 times, short: once; ``--repeat`` overrides); the tables quote the
@@ -103,7 +104,10 @@ def _row(label: str, walls: list[float], n: int | None = None, batch: int | None
 def _paper(t_end: float):
     import cftlab as cft
 
-    return cft.load_scenario("paper", {"simulation.t_end": t_end})
+    # issue 8's targets are at the paper's step h = 5e-4 (the packaged default is now 2e-4, README "Numerical
+    # trust"); the stability check is off so that its Arnoldi iterations are not timed
+    return cft.load_scenario("paper", {"simulation.t_end": t_end, "simulation.dt": 5e-4,
+                                       "simulation.stability_check": False})
 
 
 def _kernel_row(sc, label: str, repeat: int, mode: str = "serial") -> dict:
@@ -161,7 +165,7 @@ def case_gen(cfg: dict, repeat: int, N: int) -> dict:
     steps = cfg["gen_steps"][N]
     K = N // ROBOTS_PER_CLUSTER
     t0 = time.perf_counter()
-    sc = generate(K, ROBOTS_PER_CLUSTER, seed=0, t_end=steps * DT)
+    sc = generate(K, ROBOTS_PER_CLUSTER, seed=0, t_end=steps * DT, dt=DT)
     gen_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     cft.simulate(sc, seed=0, t_end=0.01, progress=False)                   # warm-up
@@ -297,7 +301,7 @@ def _import_total_s(stderr: str) -> tuple[float, float]:
 
 
 def case_cli(cfg: dict, repeat: int) -> dict:
-    cmd = [*_cftlab_exe(), "run", "paper", "--no-progress"]
+    cmd = [*_cftlab_exe(), "run", "paper", "--no-progress", "--dt", "5e-4", "--set", "simulation.stability_check=false"]
     if cfg["cli_t_end"] is not None:
         cmd += ["--t-end", str(cfg["cli_t_end"])]
     walls = []

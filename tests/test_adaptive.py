@@ -112,7 +112,7 @@ def test_large_initial_errors_blow_up_rk4_but_not_the_adaptive_solver():
     dopri5 rejects the non-finite and unstable trial steps and goes on with smaller ones."""
     from cftlab.study import _initial
 
-    sc = _paper(**{"simulation.t_end": 0.05})
+    sc = _paper(**{"simulation.t_end": 0.05, "simulation.dt": 5e-4})
     draw = _initial(sc.build(), 100.0)
     with pytest.raises(SimulationDiverged):
         cft.simulate(sc, seed=0, progress=False, initial=draw)

@@ -48,7 +48,7 @@ def test_streamed_divergence_keeps_the_complete_run_and_says_where_it_stopped(tm
     assert runner.invoke(app, ["run", "paper", "--out", str(out), *SHORT]).exit_code == 0
     before = (out / "summary.json").read_text()
     r = runner.invoke(app, ["run", "paper", "--out", str(out), "--force", "--stream", "--t-end", "1.0",
-                            "--set", "initial.qd=[-1000.0, 1000.0]", "--no-progress"])
+                            "--dt", "5e-4", "--set", "initial.qd=[-1000.0, 1000.0]", "--no-progress"])
     assert r.exit_code == 3, r.output
     # the complete run is untouched; the partial one sits beside it with its status
     assert (out / "summary.json").read_text() == before

@@ -1,4 +1,5 @@
 import csv
+import json
 import os
 import signal
 import subprocess
@@ -127,19 +128,28 @@ def test_process_workers_match_local(short, tmp_path):
 
 
 def test_fixed_time_study_cli(tmp_path):
+    """Two families, two magnitudes, an error-controlled integrator and the rtol/10 rerun of each first sample."""
     out = tmp_path / "study"
     r = runner.invoke(app, ["study", "fixed-time", "paper", "--samples", "2", "--k-min", "-1", "--k-max", "0",
-                            "--set", "simulation.t_end=1.0", "--out", str(out), "--no-progress"])
+                            "--families", "observer,tracking", "--set", "simulation.t_end=1.0", "--out", str(out),
+                            "--no-progress"], env={"COLUMNS": "200"})
     assert r.exit_code == 0, r.output
     assert {p.name for p in out.iterdir()} == {"study.csv", "study.json", "study.png", "study.pdf"}
-    assert "verdict:" in r.output and "T_e = 0.375 s" in r.output.replace("\n", " ")
+    text = r.output.replace("\n", " ")
+    assert "verdict (observer):" in text and "verdict (tracking):" in text and "T_e = 0.375 s" in text
     with open(out / "study.csv") as fh:
         data = list(csv.DictReader(fh))
-    assert len(data) == 4 and {d["magnitude"] for d in data} == {"0.1", "1.0"}
-    assert all(d["status"] == "ok" for d in data)
+    assert len(data) == 8 and {d["magnitude"] for d in data} == {"0.1", "1.0"}
+    assert all(d["status"] == "ok" for d in data) and {d["family"] for d in data} == {"observer", "tracking"}
     # the observer starts with |x~_i(0)| = magnitude: it settles later for the larger magnitude
-    obs = {float(d["magnitude"]): float(d["observer_time"]) for d in data}
+    obs = {float(d["magnitude"]): float(d["observer_time"]) for d in data if d["family"] == "observer"}
     assert obs[1.0] > obs[0.1] > 0
+    # exact estimates: the observer is settled from the start in the tracking family
+    assert all(float(d["observer_time"]) == 0.0 for d in data if d["family"] == "tracking")
+    conv = [d for d in data if d.get("convergence") == "ok"]
+    assert len(conv) == 4 and all(float(d["d_observer_time"]) <= 0.01 for d in conv)
+    summary = json.loads((out / "study.json").read_text())
+    assert summary["integrator"] == "bs3" and summary["rtol"] == 1e-6
     assert os.path.getsize(out / "study.png") > 10_000
 
 

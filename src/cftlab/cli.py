@@ -578,15 +578,20 @@ app.add_typer(study_app, name="study")
 
 @study_app.command("fixed-time")
 def study_fixed_time(scenario: ScenarioArg = "paper",
-                     samples: Annotated[int, typer.Option(help="Samples per magnitude.")] = 20,
+                     samples: Annotated[int, typer.Option(help="Samples per family and magnitude.")] = 5,
                      k_min: Annotated[int, typer.Option(help="Smallest magnitude exponent k (10^k).")] = -2,
-                     k_max: Annotated[int, typer.Option(help="Largest magnitude exponent k.")] = 3,
+                     k_max: Annotated[int, typer.Option(help="Largest magnitude exponent k.")] = 4,
+                     families: Annotated[str, typer.Option(help="observer, tracking, both (comma-separated).")] =
+                     "observer,tracking,both",
+                     integrator: Annotated[str, typer.Option(help="bs3 or dopri5 (error-controlled), or 'scenario' "
+                                                             "for the scenario's own integrator and step.")] = "bs3",
+                     rtol: Annotated[float, typer.Option(help="Relative tolerance (atol = rtol / 100).")] = 1e-6,
                      seed: Annotated[int, typer.Option(help="Root seed.")] = 0,
-                     workers: Annotated[int, typer.Option(help="Worker processes (one magnitude each).")] = 1,
+                     workers: Annotated[int, typer.Option(help="Worker processes (one family x magnitude each).")] = 1,
                      set_: SetOpt = None,
                      out: Annotated[Path, typer.Option(help="Output directory.")] = Path("runs/fixed-time"),
                      progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True) -> None:
-    """Settling times against initial magnitudes 10^k with the T_e, T_l, T_f lines; prints the verdict."""
+    """Settling times against initial magnitudes 10^k per family, with T_e and T_f; prints the verdicts."""
     from rich.table import Table
 
     from .errors import CftlabError
@@ -596,26 +601,36 @@ def study_fixed_time(scenario: ScenarioArg = "paper",
         _fail(f"--k-max = {k_max}: expected >= --k-min = {k_min}")
     if samples < 1:
         _fail(f"--samples = {samples}: expected >= 1")
+    if integrator not in ("bs3", "dopri5", "scenario"):
+        _fail(f"--integrator = {integrator!r}: expected bs3, dopri5 or scenario")
+    if not (rtol > 0 and math.isfinite(rtol)):
+        _fail(f"--rtol = {rtol}: expected a positive number")
+    fams = [f.strip() for f in families.split(",") if f.strip()]
     try:
         sc = _load(scenario, set_)
         st = fixed_time_study(sc, ks=list(range(k_min, k_max + 1)), samples=samples, seed=seed, workers=workers,
-                              progress=progress)
+                              progress=progress, families=fams,
+                              integrator=None if integrator == "scenario" else integrator, rtol=rtol,
+                              atol=rtol / 100)
     except CftlabError as exc:
         _fail(str(exc))
     write_study(st, out)
-    t = Table(title=f"fixed-time study of {sc.name} ({samples} samples per magnitude, t_end = "
-                    f"{sc.simulation.t_end:g} s)", header_style="bold")
-    for col in ("magnitude", "diverged", "observer max (s)", "|e|<0.1 median/max (s)", "|e|<0.01 median/max (s)",
-                "not settled"):
+    how = f"{st['integrator']}, rtol {st['rtol']:g}" if st["rtol"] else f"{st['integrator']}, dt {st['dt']:g} s"
+    t = Table(title=f"fixed-time study of {sc.name} ({samples} samples per point, t_end = "
+                    f"{sc.simulation.t_end:g} s, {how})", header_style="bold")
+    for col in ("family", "magnitude", "diverged", "observer max (s)", "|e|<0.1 median/max (s)",
+                "|e|<0.01 median/max (s)", "not settled", "Δ at rtol/10 (s)"):
         t.add_column(col, justify="right")
     for p in st["per_magnitude"]:
-        t.add_row(f"1e{p['k']:g}", str(p["diverged"]), _fmt(p["observer_time_max"]),
+        t.add_row(p["family"], f"1e{p['k']:g}", str(p["diverged"]), _fmt(p["observer_time_max"]),
                   f"{_fmt(p['tracking_time_0_1_median'])} / {_fmt(p['tracking_time_0_1_max'])}",
                   f"{_fmt(p['tracking_time_0_01_median'])} / {_fmt(p['tracking_time_0_01_max'])}",
-                  str(p["not_settled_0_1"]))
+                  str(p["not_settled_0_1"]), "-" if p["convergence_max_change"] is None
+                  else f"{p['convergence_max_change']:.3g}")
     con = _console()
     con.print(t)
-    con.print(f"verdict: {st['verdict']}")
+    for fam, v in st["verdicts"].items():
+        con.print(f"verdict ({fam}): {v}")
     con.print(f"wrote {out}/study.csv, study.json, study.png, study.pdf")
 
 

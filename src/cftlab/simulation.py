@@ -330,7 +330,10 @@ class _StabilityCheck:
         if self.warned or not np.isfinite(x).all():
             return
         h = self.s.dt
-        lam = self.model.dominant_eigenvalues(t, x, h=h)
+        lam = self.model.dominant_eigenvalues(t, x, h=h, k=6)
+        lam = lam[lam.real < 0]   # a growing mode grows in the exact solution too: not a step-size question
+        if not lam.size:
+            return
         amp = np.abs(stability_function(self.s.integrator, h * lam))
         j = int(np.argmax(amp))
         worst = (float(amp[j]), t, float(abs(h * lam[j])))

@@ -196,6 +196,9 @@ while r < rlim and r < nrt:
     if t + 1.0001 * h >= tstop:
         h = tstop - t
         tn = tstop
+    if not (h >= hmin) or tn <= t:  # NaN, below the floor, or too small to move t: stop with a report
+        FAIL[b] = t
+        break
     for st in range(1, S + 1):
         for j in range(n):
             v = x[j]
@@ -810,8 +813,11 @@ class System:
         d2 = np.sqrt(np.mean(((f1 - f0) / sc) ** 2, axis=1)) / h0
         k = self.tableau.error_order + 1
         big = np.maximum(d1, d2)
-        h1 = np.where(big <= 1e-15, np.maximum(1e-6, h0 * 1e-3), (0.01 / np.maximum(big, 1e-300)) ** (1.0 / k))
-        return np.minimum(100 * h0, h1)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            h1 = np.where(big <= 1e-15, np.maximum(1e-6, h0 * 1e-3), (0.01 / np.maximum(big, 1e-300)) ** (1.0 / k))
+        h = np.minimum(100 * h0, h1)
+        # a non-finite second evaluation (a violent start) gives no estimate: start small, the controller adapts
+        return np.where(np.isfinite(h) & (h > 0), h, np.minimum(h0 * 1e-3, 1e-6))
 
     def run_adaptive(self, X: Arr, ST: Arr, RT: Arr, rbase: int, rlim: int, tstop: float, rtol: float, ATOL: Arr,
                      hmax: float, hmin: float, mode: str | None = None

@@ -11,7 +11,7 @@ __all__ = ["generate", "generate_dict", "parse_generate"]
 
 
 def generate_dict(n_clusters: int, robots_per_cluster: int, seed: int = 0, *, t_end: float = 10.0,
-                  pairs_per_cluster: int | None = None, spread: float = 0.25) -> dict[str, Any]:
+                  pairs_per_cluster: int | None = None, spread: float = 0.25, dt: float = 2e-4) -> dict[str, Any]:
     """A raw scenario mapping with the structure of the paper scenario, for ``n_clusters * robots_per_cluster``
     robots (see :func:`generate`)."""
     from ..errors import ConfigError
@@ -66,7 +66,7 @@ def generate_dict(n_clusters: int, robots_per_cluster: int, seed: int = 0, *, t_
     return {
         "name": f"generated-{K}x{n}-seed{seed}",
         "description": f"generated network: {K} clusters of {n} robots (seed {seed}), paper structure and gains",
-        "simulation": {"t_end": float(t_end), "dt": 5e-4, "integrator": "rk4", "record_every": 0.01, "seed": 0},
+        "simulation": {"t_end": float(t_end), "dt": float(dt), "integrator": "rk4", "record_every": 0.01, "seed": 0},
         "graph": {"index_base": 1, "n_robots": N, "clusters": clusters, "edges": edges, "pinning": pinning},
         "leaders": leaders,
         "formation": {"offsets": offsets},
