@@ -215,3 +215,31 @@ def test_scenario_variants_match_reference(variant):
         s_eng, s_ref = model.signals(t, x), ref.signals(t, st)
         for k in ("s", "e_hat", "ed_hat", "tau", "tau1", "tau2", "psi", "qdd", "F", "eps"):
             assert _rel(np.asarray(s_eng[k])[0], s_ref[k]) < 1e-10, (variant, t, k)
+
+
+def test_trajectories_match_reference_on_seeds_0_to_9_at_the_default_step():
+    """Issue 10, item 7, re-measured at the default step (2e-4 s) on seeds 0-9, none hand-picked: the float64
+    state after 0.1 s (500 RK4 steps) of engine and reference.
+
+    Measured (max abs. difference over q, qd, xi, Khat, varpi): at 2e-4 s, seeds 0, 2, 6 agree to < 1e-10;
+    the others differ by 1e-4 to 5e-3, because round-off grows in the stiff first 0.1 s. At 5e-4 s every
+    seed differs (2e-3 to 1e-1); at 1e-4 s, 9 of 10 agree to < 1e-10 and seed 9 differs by 4e-6. This test
+    pins those measured facts at the default (a regression check of the round-off behaviour); the
+    right-hand side itself agrees to 1e-10 at random states (test_rhs_and_signals_match_reference)."""
+    raw = _raw("hfna", **{"simulation.t_end": 0.1, "simulation.record_every": 0.1})
+    assert raw["simulation"]["dt"] == 2e-4
+    ref = ReferenceLoop(raw)
+    sc = cft.Scenario.from_dict(raw)
+    model = sc.build()
+    diffs = []
+    for seed in range(10):
+        st0 = ref.initial(seed)
+        _, states = ref.integrate(st0, 0.1, 2e-4)
+        q0, qd0 = sc.sample_initial(seed)
+        np.testing.assert_array_equal(q0, st0["q"])
+        X = np.ascontiguousarray(model.initial_state(q0, qd0)[None])
+        model.run(X, 0, 500, 2e-4, 500, True, "serial")
+        got = model.layout.unpack(X[0])
+        diffs.append(max(float(np.abs(got[k] - states[-1][k]).max()) for k in ("q", "qd", "xi", "Khat", "varpi")))
+    assert sum(d < 1e-10 for d in diffs) >= 3, diffs
+    assert max(diffs) < 1e-2, diffs
