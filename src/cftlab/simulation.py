@@ -27,6 +27,7 @@ from .results import FORMAT, Result
 __all__ = ["n_steps", "record_times", "simulate", "simulate_batch", "simulate_batch_tolerant"]
 
 LEADER_KEYS = ("x0", "v0", "a0")
+EARLY_CHECKS_UNTIL, EARLY_CHECK_EVERY = 0.5, 0.05   # s: the stability check runs every 0.05 s in the first 0.5 s
 STABILITY_CHECK_MAX = 50_000   # state size above which the fixed-step stability check is skipped (its Arnoldi
                                # iteration costs hundreds of full evaluations per check)
 
@@ -257,7 +258,10 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
         if s.adaptive:
             stats = _integrate_adaptive(model, s, X, seeds, RT, chunk_records, recs, writer, bar, mode)
         while k < n:
-            k1 = min(k + stride * chunk_records, n)
+            span = chunk_records
+            if check_stab is not None and k * s.dt < EARLY_CHECKS_UNTIL:
+                span = max(1, min(chunk_records, round(EARLY_CHECK_EVERY / s.record_every)))
+            k1 = min(k + stride * span, n)   # short chunks early: the stability check samples the transient
             final = k1 == n
             REC, RSIG, RLEAD, FAIL = model.run(X, k, k1, s.dt, stride, final, mode)
             first = -(-k // stride)
@@ -310,7 +314,8 @@ class _StabilityCheck:
     The dominant eigenvalues λ of the closed loop's Jacobian come from
     :meth:`cftlab.engine.assemble.System.dominant_eigenvalues` (Arnoldi over finite differences of one
     step's size). The step is beyond the limit when ``|R(h λ)| > 1`` for the method's stability function R.
-    The check runs after every chunk of records (tens of evaluations of one sample), not at t = 0: there
+    The check runs after every chunk of records (tens of evaluations of one sample; chunks are 0.05 s long in
+    the first 0.5 s, where the stiff transient is), not at t = 0: there
     x̂ = 0 exactly, and the observer's non-Lipschitz sig(Φ)^(1/2) makes a Jacobian meaningless."""
 
     def __init__(self, model: Any, s: Any) -> None:
