@@ -622,8 +622,11 @@ class System:
     def _eval(self, t: float, x: Arr, want: bool) -> tuple[Arr, Arr]:
         X = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=float)))
         self._check_state(X, "System.rhs")
-        if self.leaders.has_table:
-            self.leaders.tabulate(max(float(t), 1e-3), 1e-3)
+        lead = self.leaders
+        if lead.has_table and (lead._table_h is None or float(t) > lead._table_T + 1e-12):
+            # tabulate only when the table does not cover t: a run's table (its half-step grid) must survive
+            # the evaluations of the stability check made during that run
+            lead.tabulate(max(float(t), 1e-3), 1e-3 if lead._table_h is None else lead._table_h)
         DX = np.empty_like(X)
         SIG = np.zeros((X.shape[0], self.n_robots, len(SIGNALS), self.dof))
         self.kernel.rhs_eval(float(t), X, DX, SIG, want, *self._consts())
