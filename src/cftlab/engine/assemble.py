@@ -178,16 +178,8 @@ if r < rlim:
              PL, PD, PO, PC, PA, PT, PN)
     ST[b, 11] += 1
     while r < rlim and r < nrt and RT[r] <= t:
-        ts = RT[r]
         Y = x
-        DY = DZ
-        wsig = True
-        eval_one(ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K,
-                 PL, PD, PO, PC, PA, PT, PN)
-        r_ = r
-        r = r - rbase
-        @RECORD@
-        r = r_ + 1
+        @RECORD_AT@
 rejected = False
 while r < rlim and r < nrt:
     if h > hmax:
@@ -263,16 +255,8 @@ while r < rlim and r < nrt:
                 for p in range(S + 1):
                     v += W[p] * KS[p, j]
                 Yn[j] = v
-        ts = RT[r]
         Y = Yn
-        DY = DZ
-        wsig = True
-        eval_one(ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K,
-                 PL, PD, PO, PC, PA, PT, PN)
-        r_ = r
-        r = r - rbase
-        @RECORD@
-        r = r_ + 1
+        @RECORD_AT@
     if istf >= 0:
         num = 0.0
         den = 0.0
@@ -325,6 +309,19 @@ ST[b, 0] = t
 ST[b, 1] = h
 ST[b, 2] = errold
 ST[b, 12] = r
+"""
+
+# the record of point r (time RT[r]) of an adaptive run from the state Y: signals, then row r - rbase
+_RECORD_AT = """\
+ts = RT[r]
+DY = DZ
+wsig = True
+eval_one(ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K,
+         PL, PD, PO, PC, PA, PT, PN)
+r_ = r
+r = r - rbase
+@RECORD@
+r = r_ + 1
 """
 
 _RECORD = """\
@@ -585,7 +582,7 @@ class System:
         src = src.replace("@NW@", str(work)).replace("@NRS@", str(lay.n_rec))
         src = _expand(src, "LEADER_CALLS", calls)
         src = _expand(src, "STEPS", steps)
-        src = _expand(src, "ADAPTIVE", _ADAPTIVE)
+        src = _expand(src, "ADAPTIVE", _expand(_ADAPTIVE, "RECORD_AT", _RECORD_AT))
         src = _expand(src, "ROBOT", _ROBOT)
         src = _expand(src, "RECORD", record)
         src = _expand(src, "SCRATCH", _SCRATCH.replace("; ", "\n"))
