@@ -16,13 +16,19 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ABS_FLOOR", "METRICS", "TIME_METRICS", "convergence"]
+__all__ = ["ABS_FLOOR", "METRICS", "TIME_METRICS", "convergence", "tightened"]
 
 ABS_FLOOR = 1e-6   # rad, rad/s, N m: a change below it passes (the observer's error floor is set by the step)
 
 TIME_METRICS = ("observer_time", "observer_time_x", "observer_time_v", "tracking_time", "tracking_time_fine")
 METRICS = (*TIME_METRICS, "final_max_abs_e", "final_max_abs_ed", "final_max_abs_xtilde", "peak_abs_tau",
            "peak_abs_tau_after", "final_varpi_max")
+
+
+def tightened(s: Any, factor: float) -> dict[str, Any]:
+    """Overrides dividing ``rtol`` and ``atol`` (every block of it) of the simulation table ``s`` by ``factor``."""
+    atol = {k: v / factor for k, v in s.atol.items()} if isinstance(s.atol, dict) else s.atol / factor
+    return {"simulation.rtol": s.rtol / factor, "simulation.atol": atol}
 
 
 def _grid(sc: Any, record_every: float | None, steps: list[float]) -> float:
@@ -60,10 +66,9 @@ def convergence(scenario: Any, seed: int | None = None, factor: float | None = N
     seed = s.seed if seed is None else int(seed)
     if s.adaptive:
         f = 10.0 if factor is None else float(factor)
-        atol = {k: v / f for k, v in s.atol.items()} if isinstance(s.atol, dict) else s.atol / f
-        refine = {"simulation.rtol": s.rtol / f, "simulation.atol": atol}
+        refine = tightened(s, f)
         what = {"kind": "tolerance", "base": {"rtol": s.rtol, "atol": s.atol},
-                "refined": {"rtol": s.rtol / f, "atol": atol}}
+                "refined": {"rtol": refine["simulation.rtol"], "atol": refine["simulation.atol"]}}
         steps: list[float] = []
     else:
         f = 2.0 if factor is None else float(factor)

@@ -88,9 +88,9 @@ def _one_magnitude(scenario_toml: str, k: float, seeds: list[int], observer_tol:
                        stiff_stretches=r.ds.attrs.get("stiff_stretches"))
         rows.append(row)
     if convergence and rows and rows[0]["status"] == "ok" and sc.simulation.adaptive:
-        s = sc.simulation
-        tight = sc.with_overrides({"simulation.rtol": s.rtol / 10, "simulation.atol": (
-            {kk: v / 10 for kk, v in s.atol.items()} if isinstance(s.atol, dict) else s.atol / 10)})
+        from .convergence import tightened
+
+        tight = sc.with_overrides(tightened(sc.simulation, 10.0))
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", StiffnessWarning)

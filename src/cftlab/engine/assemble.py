@@ -170,13 +170,7 @@ errold = ST[b, 2]
 r = int(ST[b, 12])
 FAIL[b] = -1.0
 if r < rlim:
-    ts = t
-    Y = x
-    DY = KS[0]
-    wsig = False
-    eval_one(ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K,
-             PL, PD, PO, PC, PA, PT, PN)
-    ST[b, 11] += 1
+    @FIRST_STAGE@
     while r < rlim and r < nrt and RT[r] <= t:
         Y = x
         @RECORD_AT@
@@ -284,13 +278,7 @@ while r < rlim and r < nrt:
     for i in range(N):
         @PROJECT_ADAPTIVE@
     if moved:  # the projection changed x: the first stage of the next step is evaluated again
-        ts = t
-        Y = x
-        DY = KS[0]
-        wsig = False
-        eval_one(ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K,
-                 PL, PD, PO, PC, PA, PT, PN)
-        ST[b, 11] += 1
+        @FIRST_STAGE@
     ST[b, 3] += 1
     if h < ST[b, 5]:
         ST[b, 5] = h
@@ -309,6 +297,17 @@ ST[b, 0] = t
 ST[b, 1] = h
 ST[b, 2] = errold
 ST[b, 12] = r
+"""
+
+# the first stage k_0 = f(t, x) of an adaptive step (at a call's start, and after a projection moved x)
+_FIRST_STAGE = """\
+ts = t
+Y = x
+DY = KS[0]
+wsig = False
+eval_one(ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K,
+         PL, PD, PO, PC, PA, PT, PN)
+ST[b, 11] += 1
 """
 
 # the record of point r (time RT[r]) of an adaptive run from the state Y: signals, then row r - rbase
@@ -474,6 +473,13 @@ class StateLayout:
         raise IndexError(flat_index)
 
 
+def _fd_step(x: Arr, f0: Arr, h: float | None) -> float:
+    """Finite-difference step of the Jacobian estimates: ``h |f(x)|`` (one step's increment) when a step is
+    given, else ``1e-7 max(1, |x|)``."""
+    eps = 1e-7 * max(1.0, float(np.linalg.norm(x)))
+    return eps if h is None else max(eps * 0.1, float(h) * float(np.linalg.norm(f0)))
+
+
 class System:
     """The assembled closed loop of one configuration (true plant, nominal model, parts, graph).
 
@@ -582,7 +588,8 @@ class System:
         src = src.replace("@NW@", str(work)).replace("@NRS@", str(lay.n_rec))
         src = _expand(src, "LEADER_CALLS", calls)
         src = _expand(src, "STEPS", steps)
-        src = _expand(src, "ADAPTIVE", _expand(_ADAPTIVE, "RECORD_AT", _RECORD_AT))
+        src = _expand(src, "ADAPTIVE", _expand(_expand(_ADAPTIVE, "RECORD_AT", _RECORD_AT), "FIRST_STAGE",
+                                               _FIRST_STAGE))
         src = _expand(src, "ROBOT", _ROBOT)
         src = _expand(src, "RECORD", record)
         src = _expand(src, "SCRATCH", _SCRATCH.replace("; ", "\n"))
@@ -745,9 +752,7 @@ class System:
         f0 = self.rhs(t, x)
         v = np.random.default_rng(seed).normal(size=x.size)
         v /= np.linalg.norm(v)
-        eps = 1e-7 * max(1.0, float(np.linalg.norm(x)))
-        if h is not None:
-            eps = max(eps * 0.1, float(h) * float(np.linalg.norm(f0)))
+        eps = _fd_step(x, f0, h)
         est = 0.0
         for _ in range(iterations):
             w = (self.rhs(t, x + eps * v) - f0) / eps
@@ -770,9 +775,7 @@ class System:
         x = np.asarray(x, dtype=float).reshape(-1)
         n = x.size
         f0 = self.rhs(t, x)
-        eps = 1e-7 * max(1.0, float(np.linalg.norm(x)))
-        if h is not None:
-            eps = max(eps * 0.1, float(h) * float(np.linalg.norm(f0)))
+        eps = _fd_step(x, f0, h)
 
         def mv(v: Arr) -> Arr:
             v = np.asarray(v, dtype=float).reshape(-1)
