@@ -49,3 +49,21 @@ def test_bench_engine_short(tmp_path):
     assert res["derived"]["compiled_kernel_over_numpy"] > 5
     assert len(res["targets"]) == 6
     assert all(t["verdict"].startswith(("met", "not met")) for t in res["targets"])
+
+
+def test_bench_urdf_short(tmp_path):
+    """``benchmarks/bench_urdf.py --short`` runs end to end and reports every ratio (regression check of the
+    script; the numbers themselves are in README.md)."""
+    out = tmp_path / "urdf.json"
+    script = BENCH.parent / "bench_urdf.py"
+    proc = subprocess.run([sys.executable, str(script), "--short", "--repeat", "1", "--json", str(out)], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    res = json.loads(out.read_text())
+    for name in ("panda", "ur5"):
+        r = res["dynamics"][name]
+        assert r["ratio_to_pinocchio"] > 0 and math.isfinite(r["ratio_to_pinocchio"])
+        assert r["per_dof2_vs_two_link"] > 0
+    assert [r["scenario"] for r in res["closed_loop"]] == ["panda", "ur5", "paper"]
+    assert res["closed_loop"][0]["N"] == 10 and res["closed_loop"][0]["d"] == 7
+    assert "ratio = cftlab / Pinocchio" in proc.stdout

@@ -436,6 +436,17 @@ def check(scenario: ScenarioArg = "paper", set_: SetOpt = None,
     shown = ", ".join(f"{b:.4g}" for b in bounds) if len(bounds) <= 10 else \
         f"{len(bounds)} leaders, from {bounds.min():.4g} to {bounds.max():.4g}"
     t.add_row("Assumption 3: leader acceleration bounds", shown)
+    tree = getattr(model.plant, "tree", None)
+    if tree is not None:
+        t.add_row("robot: URDF (masses > 0, inertias PSD with the triangle inequality, limits)",
+                  f"ok ({tree.path}: d = {tree.dof}, joints {', '.join(tree.joint_names)}; moving mass "
+                  f"{float(tree.mass.sum()):.4g} kg)")
+    from .config.build import joint_limit_violations
+
+    viol = joint_limit_violations(sc, model)
+    if hasattr(model.plant, "joint_limits"):
+        t.add_row("references and initial range within the joint limits",
+                  "ok" if not viol else "[bold yellow]no[/]: " + "; ".join(viol))
     t.add_row("integration", f"{sc.simulation.integrator}, dt = {sc.simulation.dt:g} s, "
               f"t_end = {sc.simulation.t_end:g} s, record every {sc.simulation.record_every:g} s")
     _console().print(t)

@@ -415,6 +415,38 @@ def _fig11_joints(res_comp, res_nocomp, robot: int):
     return fig
 
 
+def arms(res, times: Sequence[float] | None = None):
+    """The arms in 3-D at a few times (URDF robots): their meshes posed by q(t), coloured by cluster."""
+    from .scene3d import draw_arms, robot_of
+
+    plt = _plt()
+    robot = robot_of(res)
+    ds = res.ds
+    t = ds["time"].values
+    times = [t[0], t[-1] / 5, t[-1]] if times is None else list(times)
+    q = ds["q"].values
+    cols, _ = _colors(res)
+    fig = plt.figure(figsize=(5.2 * len(times), 4.6), constrained_layout=True)
+    for n, tt in enumerate(times):
+        ax = fig.add_subplot(1, len(times), n + 1, projection="3d")
+        j = int(np.argmin(np.abs(t - tt)))
+        draw_arms(ax, res, robot, q[j], cols)
+        ax.view_init(elev=20, azim=-65)
+        ax.set_title(f"({_letters(n)}) t = {t[j]:.2f} s, max$|e|$ = {np.abs(ds['e'].values[j]).max():.3f} rad")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_zlabel("z (m)")
+    fig.suptitle(f"{ds.attrs.get('scenario_name', '')}: {q.shape[1]} arms from the URDF, coloured by cluster")
+    return fig
+
+
+def _is_urdf(res) -> bool:
+    try:
+        return res.scenario.robots.model == "urdf"
+    except Exception:
+        return False
+
+
 FIGURES = {"fig5": fig5, "fig6": fig6, "fig7": fig7, "fig8": fig8, "fig9": fig9, "fig10": fig10}
 
 
@@ -425,6 +457,8 @@ def save_figures(res, out: str | Path, baseline=None, formats: Sequence[str] = (
     out.mkdir(parents=True, exist_ok=True)
     written = []
     figs = {name: f(res) for name, f in FIGURES.items()}
+    if _is_urdf(res):
+        figs["arms"] = arms(res)
     if baseline is not None:
         figs["fig11"] = fig11(res, baseline)
     for name, fig in figs.items():
@@ -439,7 +473,8 @@ def save_figures(res, out: str | Path, baseline=None, formats: Sequence[str] = (
 def animate(res, out: str | Path, fps: int = 20, frames: int = 150, mp4: bool = True) -> list[Path]:
     """GIF (and MP4 where ffmpeg exists) of the run.
 
-    For the paper's two-link arm (d = 2): the formations moving on the XY plane (q_i1, q_i2), with the
+    For URDF arms: the arms in 3-D, their meshes posed by q(t) (:mod:`cftlab.scene3d`). For the paper's
+    two-link arm (d = 2): the formations moving on the XY plane (q_i1, q_i2), with the
     leaders and the formation outlines. For any other number of joints there is no plane to draw the
     formations in, so the animation shows the per-joint tracking errors e_ij(t) (one panel per joint, rows of
     at most :data:`MAX_COLS`) being traced up to the current time: the formation is reached when every
@@ -450,7 +485,9 @@ def animate(res, out: str | Path, fps: int = 20, frames: int = 150, mp4: bool = 
     t = ds["time"].values
     idx_frames = np.unique(np.linspace(0, len(t) - 1, min(frames, len(t))).astype(int))
     with style():
-        if _dof(res) == 2:
+        if _is_urdf(res):
+            fig, update = _animation_arms(plt, res, idx_frames)
+        elif _dof(res) == 2:
             fig, update = _animation_xy(plt, res, idx_frames)
         else:
             fig, update = _animation_joints(res, idx_frames)
@@ -555,5 +592,29 @@ def _animation_joints(res, idx_frames: np.ndarray):
         title.set_text(f"tracking errors $e_i = q_i - r_i - x_{{0,k}}$, t = {t[j]:.2f} s\n({_joints(d)}: "
                        "one panel per joint; the XY formation view is for d = 2)")
         return [title, *heads, *(ln for row in lines for ln in row)]
+
+    return fig, update
+
+
+def _animation_arms(plt, res, idx_frames: np.ndarray):
+    """The URDF animation: the arms in 3-D, posed by q(t), with the worst tracking error in the title."""
+    from .scene3d import draw_arms, robot_of
+
+    robot = robot_of(res)
+    ds = res.ds
+    t, q, e = ds["time"].values, ds["q"].values, ds["e"].values
+    cols, _ = _colors(res)
+    fig = plt.figure(figsize=(7.5, 5.6), constrained_layout=True)
+    ax = fig.add_subplot(1, 1, 1, projection="3d")
+    ax.view_init(elev=22, azim=-60)
+    title = fig.suptitle("")
+
+    def update(fi: int):
+        j = idx_frames[fi]
+        for c in list(ax.collections):
+            c.remove()
+        draw_arms(ax, res, robot, q[j], cols)
+        title.set_text(f"{ds.attrs.get('scenario_name', '')}: t = {t[j]:.2f} s, max|e| = {np.abs(e[j]).max():.3f} rad")
+        return [title, *ax.collections]
 
     return fig, update

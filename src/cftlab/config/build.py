@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import RuleError, ScenarioError
 
-__all__ = ["build_system", "sample_initial", "topology"]
+__all__ = ["build_system", "joint_limit_violations", "sample_initial", "topology"]
 
 
 def topology(sc: Any) -> Any:
@@ -25,6 +25,24 @@ def _part(key: str, make: Any) -> Any:
         return make()
     except RuleError as exc:
         raise ScenarioError(f"{key}.{exc.key}" if key else exc.key, exc.message) from None
+
+
+def joint_limit_inputs(rbf: Any, robot: Any) -> Any:
+    """``rbf`` with ``input_scale = "joint_limits"`` replaced by the numbers of docs/model.md §4: the middle and
+    half-range of each joint's position limits for q, 0 and the velocity limit for qd."""
+    limits = getattr(robot, "joint_limits", None)
+    if limits is None:
+        raise RuleError("input_scale", f'= "joint_limits": robots.model = {robot.kind!r} has no joint limits; give '
+                        f"2d = {2 * robot.dof} numbers")
+    lo, hi, vel = limits()
+    names = getattr(robot, "joint_names", tuple(str(k + 1) for k in range(robot.dof)))
+    for k in range(robot.dof):
+        if not (np.isfinite(lo[k]) and np.isfinite(hi[k]) and np.isfinite(vel[k])):
+            raise RuleError("input_scale", f'= "joint_limits": joint {names[k]!r} has no position or velocity '
+                            f"limit (lower {lo[k]}, upper {hi[k]}, velocity {vel[k]}); give 2d numbers")
+    center = np.concatenate([(lo + hi) / 2, np.zeros(robot.dof)])
+    scale = np.concatenate([(hi - lo) / 2, vel])
+    return rbf.model_copy(update={"input_center": center.tolist(), "input_scale": scale.tolist()})
 
 
 def build_system(sc: Any, check_graph: bool = True) -> Any:
@@ -45,7 +63,7 @@ def build_system(sc: Any, check_graph: bool = True) -> Any:
         topo.check()
     N = sc.graph.n_robots
     robot = registry.ROBOTS[sc.robots.model]
-    d = robot.dof
+    d = sc.dof
     plant = _part("robots.true", lambda: robot.from_config(sc.robots.true, N, sc.robots.g))
     nominal = _part("robots.nominal", lambda: robot.from_config(sc.robots.nominal, N, sc.robots.g))
     leaders = _part("leaders", lambda: LeaderSet(sc.leaders, d))
@@ -54,6 +72,8 @@ def build_system(sc: Any, check_graph: bool = True) -> Any:
         from ..bounds import observer_time
 
         c = c.model_copy(update={"adapt_start": observer_time(sc)})
+    if getattr(getattr(c, "rbf", None), "input_scale", None) == "joint_limits":
+        c = c.model_copy(update={"rbf": _part("controller.rbf", lambda: joint_limit_inputs(c.rbf, plant))})
     spec = registry.CONTROLLERS[c.kind]
     sub = getattr(c, spec.table) if spec.table else None
     ctrl = _part("controller", lambda: spec.build(c, sub, N, d))
@@ -71,12 +91,10 @@ def sample_initial(sc: Any, seed: int | np.random.SeedSequence) -> tuple[Any, ..
     q0 and q̇0 are drawn uniformly from the ranges ``initial.q`` and ``initial.qd`` with
     ``numpy.random.default_rng(seed)`` (q first, then q̇), or taken from their rows when given explicitly.
     """
-    from .. import registry
-
     rng = np.random.default_rng(seed)
     ini = sc.initial
     N = sc.graph.n_robots
-    d = registry.ROBOTS[sc.robots.model].dof
+    d = sc.dof
 
     def value(name: str) -> np.ndarray:
         v = getattr(ini, name)
@@ -85,6 +103,8 @@ def sample_initial(sc: Any, seed: int | np.random.SeedSequence) -> tuple[Any, ..
         return rng.uniform(v[0], v[1], size=(N, d))
 
     q0 = value("q")
+    if ini.q_center is not None:
+        q0 = q0 + np.asarray(ini.q_center, float)
     qd0 = value("qd")
     if all(getattr(ini, k) is None for k in ("xhat", "vhat", "ahat")) and not ini.controller:
         return q0, qd0
@@ -93,3 +113,36 @@ def sample_initial(sc: Any, seed: int | np.random.SeedSequence) -> tuple[Any, ..
         if getattr(ini, k) is not None:
             xi0[:, j] = np.array(getattr(ini, k), dtype=float)
     return q0, qd0, xi0, dict(ini.controller)
+
+
+def joint_limit_violations(sc: Any, system: Any, samples: int = 3001) -> list[str]:
+    r"""Where the references :math:`r_i+x_{0,k(i)}(t)` on :math:`[0,t_\mathrm{end}]` (sampled) or the seeded initial
+    range leave the robot's joint limits: one sentence per joint (empty when all stay inside, or when the
+    robot model has no limits)."""
+    limits = getattr(system.plant, "joint_limits", None)
+    if limits is None:
+        return []
+    lo, hi, _ = limits()
+    names = getattr(system.plant, "joint_names", tuple(str(k + 1) for k in range(system.dof)))
+    ts = np.linspace(0.0, sc.simulation.t_end, samples)
+    x0 = system.leaders.gamma_many(ts)[:, :, 0]                      # (T, K, d)
+    ref = x0[:, system.cluster_of] + np.asarray(sc.formation.offsets, float)[None]   # (T, N, d)
+    out = []
+    base = sc.graph.index_base
+    for k in range(system.dof):
+        r = ref[:, :, k]
+        for side, bad in (("below lower", r < lo[k]), ("above upper", r > hi[k])):
+            if bad.any():
+                tj, i = np.argwhere(bad)[0]
+                out.append(f"joint {names[k]!r}: robot {i + base}'s reference {r[tj, i]:.4g} at t = {ts[tj]:.4g} s is "
+                           f"{side} limit {lo[k] if side.startswith('below') else hi[k]:.4g}")
+                break
+    ini = sc.initial
+    if not ini.explicit("q"):
+        c = np.asarray(ini.q_center, float) if ini.q_center is not None else np.zeros(system.dof)
+        q_lo, q_hi = c + ini.q[0], c + ini.q[1]
+        for k in range(system.dof):
+            if q_lo[k] < lo[k] or q_hi[k] > hi[k]:
+                out.append(f"joint {names[k]!r}: the initial range [{q_lo[k]:.4g}, {q_hi[k]:.4g}] leaves the limits "
+                           f"[{lo[k]:.4g}, {hi[k]:.4g}]")
+    return out

@@ -96,12 +96,14 @@ Rows = list[list[Finite]]
 
 
 class InitialCfg(Config):
-    """``initial``: q(0), q̇(0) drawn uniformly from ``[low, high]`` with the seed, or given row by row (one
-    row of d values per robot); optional initial observer estimates (rows, default 0) and controller states
-    (``controller = {block = value}``, a number, one value per robot, or the block's full shape)."""
+    """``initial``: q(0), q̇(0) drawn uniformly from ``[low, high]`` with the seed (q around ``q_center``, d
+    values, default 0: a URDF arm's home pose), or given row by row (one row of d values per robot);
+    optional initial observer estimates (rows, default 0) and controller states (``controller = {block =
+    value}``, a number, one value per robot, or the block's full shape)."""
 
     q: Pair | Rows = Field(default_factory=lambda: [-5.0, 5.0])
     qd: Pair | Rows = Field(default_factory=lambda: [-0.2, 0.2])
+    q_center: list[Annotated[float, Field(allow_inf_nan=False)]] | None = None   # d values: draw around it
     xhat: Rows | None = None
     vhat: Rows | None = None
     ahat: Rows | None = None
@@ -198,7 +200,7 @@ class ScenarioBase(Config):
 
     @property
     def dof(self) -> int:
-        return int(registry.ROBOTS[self.robots.model].dof)  # type: ignore[attr-defined]
+        return int(registry.ROBOTS[self.robots.model].dof_of(self.robots.true))  # type: ignore[attr-defined]
 
     def cross_check(self) -> list[tuple[str, str]]:
         """Rules spanning tables: ``[(key, message)]`` of the first violation (empty when valid)."""
@@ -220,12 +222,22 @@ class ScenarioBase(Config):
             if len(o) != d:
                 return [(f"formation.offsets.{i}", f"= {o}: expected d = {d} values (one per joint of "
                          f"robots.model = {self.robots.model!r})")]  # type: ignore[attr-defined]
+        robot = registry.ROBOTS[self.robots.model]  # type: ignore[attr-defined]
+        d_nom = robot.dof_of(self.robots.nominal)  # type: ignore[attr-defined]
+        if d_nom != d:
+            return [("robots.nominal", f"describes d = {d_nom} joints; robots.true has d = {d}")]
         for which in ("true", "nominal"):
             tab = getattr(self.robots, which)  # type: ignore[attr-defined]
+            shared = getattr(type(tab), "shared_keys", ())
             for key, v in tab.model_dump().items():
-                if isinstance(v, list) and len(v) not in (1, N):
+                if key not in shared and isinstance(v, list) and len(v) not in (1, N):
                     return [(f"robots.{which}.{key}", f"{len(v)} values given; expected 1 or graph.n_robots = {N}")]
         ini = self.initial  # type: ignore[attr-defined]
+        if ini.q_center is not None:
+            if ini.explicit("q"):
+                return [("initial.q_center", "is given with explicit initial.q rows; it shifts a seeded draw only")]
+            if len(ini.q_center) != d:
+                return [("initial.q_center", f"= {ini.q_center}: expected d = {d} values")]
         for name in ("q", "qd", "xhat", "vhat", "ahat"):
             rows = getattr(ini, name)
             if rows is None or (name in ("q", "qd") and not ini.explicit(name)):

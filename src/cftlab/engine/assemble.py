@@ -63,19 +63,9 @@ for k in range(D):
     e[k] = q[k] - off[i, k] - xh[k]
     ed[k] = qd[k] - vh[k]
 nom_mass(PN, i, q, M0)
-nom_coriolis(PN, i, q, qd, C0)
-nom_gravity(PN, i, q, hn)
+@NOM_BIAS@
 true_mass(PT, i, q, M)
-true_coriolis(PT, i, q, qd, C)
-true_gravity(PT, i, q, ht)
-for k in range(D):
-    u0 = hn[k]
-    u1 = ht[k]
-    for j in range(D):
-        u0 += C0[k, j] * qd[j]
-        u1 += C[k, j] * qd[j]
-    hn[k] = u0
-    ht[k] = u1
+@TRUE_BIAS@
 for j in range(NC):
     cst[j] = Y[oc + i * NC + j]
 ctrl_law(PC, i, ts, q, qd, e, ed, ah, M0, hn, cst, dcs, tau1, tau2, s, nn, work)
@@ -109,6 +99,24 @@ if wsig:
         SG[i, 12, k] = vh[k] - G[ci, 1, k]
         SG[i, 13, k] = ah[k] - G[ci, 2, k]
 """
+
+_BIAS_LAW = "{m}_bias({P}, i, q, qd, {h})"
+_BIAS_CORIOLIS = """\
+{m}_coriolis({P}, i, q, qd, {C})
+{m}_gravity({P}, i, q, {h})
+for k in range(D):
+    u0 = {h}[k]
+    for j in range(D):
+        u0 += {C}[k, j] * qd[j]
+    {h}[k] = u0"""
+
+
+def _bias(robot: Any, m: str) -> str:
+    """The bias forces h = C(q, qd) qd + g(q) of the true (``m = "true"``) or nominal model: its ``bias`` law, or
+    composed from its ``coriolis`` and ``gravity`` laws (docs/model.md §5)."""
+    P, h, C = ("PT", "ht", "C") if m == "true" else ("PN", "hn", "C0")
+    return (_BIAS_LAW if robot.has_bias_law() else _BIAS_CORIOLIS).format(m=m, P=P, h=h, C=C)
+
 
 _STEPS = """\
 r0 = (k0 + stride - 1) // stride
@@ -549,10 +557,12 @@ class System:
             "ctrl_law": type(self.controller).laws["control"],
             "act_law": type(self.actuator).laws["actuate"],
             "dist_law": type(self.disturbance).laws["disturb"],
-            "true_mass": pl["mass"], "true_coriolis": pl["coriolis"], "true_gravity": pl["gravity"],
             "true_solve": pl.get("solve", solve_default),
-            "nom_mass": nl["mass"], "nom_coriolis": nl["coriolis"], "nom_gravity": nl["gravity"],
         }
+        for m, laws in (("true", pl), ("nom", nl)):
+            for k in ("mass", "bias", "coriolis", "gravity"):
+                if k in laws:
+                    ns[f"{m}_{k}"] = laws[k]
         if self.has_projection:
             ns["ctrl_project"] = type(self.controller).laws["project"]
         for j, f in enumerate(self.leaders.laws()):
@@ -581,7 +591,8 @@ class System:
                 rec_ctrl.append(f"acc = 0.0\nfor j in range({b.size}):\n    v = Y[{base} + j]\n    acc += v * v\n"
                                 f"REC[r, b, i, {pos}] = math.sqrt(acc)")
         record = _expand(_RECORD, "REC_CTRL", "\n".join(rec_ctrl) or "pass")
-        steps = _expand(_expand(_STEPS, "ROBOT", _ROBOT), "RECORD", record)
+        robot = _expand(_expand(_ROBOT, "NOM_BIAS", _bias(self.nominal, "nom")), "TRUE_BIAS", _bias(self.plant, "true"))
+        steps = _expand(_expand(_STEPS, "ROBOT", robot), "RECORD", record)
         calls = "\n".join(f"    leader_{j}(PL[{j}], t, G)" for j in range(len(self.leaders.laws())))
         work = int(getattr(self.controller, "work_size", d))
         src = tmpl.replace("@PARTS@", parts).replace("@D@", str(d)).replace("@NC@", str(lay.nc))
@@ -590,7 +601,7 @@ class System:
         src = _expand(src, "STEPS", steps)
         src = _expand(src, "ADAPTIVE", _expand(_expand(_ADAPTIVE, "RECORD_AT", _RECORD_AT), "FIRST_STAGE",
                                                _FIRST_STAGE))
-        src = _expand(src, "ROBOT", _ROBOT)
+        src = _expand(src, "ROBOT", robot)
         src = _expand(src, "RECORD", record)
         src = _expand(src, "SCRATCH", _SCRATCH.replace("; ", "\n"))
         src = src.replace("@SCRATCH_TUPLE@", "(" + ", ".join(_SCRATCH_NAMES) + ")")

@@ -26,13 +26,19 @@ from pydantic import BaseModel, ConfigDict
 __all__ = ["Config", "Part", "law"]
 
 
-def law(fn: Callable[..., Any]) -> Any:
+def law(fn: Callable[..., Any] | None = None, *, inline: bool = True) -> Any:
     """Mark ``fn`` as a part law: a numba function inlined into the generated kernel.
 
     ``error_model="numpy"``: a division by zero gives inf/nan (caught by the divergence check) instead
-    of raising inside compiled code.
+    of raising inside compiled code. ``@law(inline=False)`` keeps a long law (a URDF arm's tree algorithms)
+    a separate compiled function, cached on disk, that the kernel calls: inlining it at every call site
+    multiplies compile time, while a call costs little next to the law's own work.
     """
-    return nb.njit(inline="always", nogil=True, error_model="numpy")(fn)
+    if fn is None:
+        return lambda f: law(f, inline=inline)
+    if inline:
+        return nb.njit(inline="always", nogil=True, error_model="numpy")(fn)
+    return nb.njit(nogil=True, error_model="numpy", cache=True)(fn)
 
 
 class Config(BaseModel):

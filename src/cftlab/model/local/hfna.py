@@ -224,7 +224,7 @@ class HFNAController(Part):
     laws: ClassVar[dict[str, Any]] = {"control": control, "project": project}
 
     def __init__(self, cfg: HFNAConfig | None = None, *, n_robots: int, dof: int, compensation: bool = True,
-                 sign: str | None = None, rbf_scale: NDArray[np.float64] | None = None, **kw: Any) -> None:
+                 sign: str | None = None, **kw: Any) -> None:
         self.cfg = cfg if cfg is not None else HFNAConfig(**kw)
         c = self.cfg
         self.n_robots, self.dof = n_robots, dof
@@ -234,7 +234,7 @@ class HFNAController(Part):
         if b.ndim and b.shape != (n_robots,):
             raise RuleError("beta", f"{b.size} values given; expected a number or {n_robots} values")
         self.beta = np.ascontiguousarray(np.broadcast_to(b, (n_robots,)), dtype=float)
-        self.rbf = RBFNetwork.from_config(c.rbf, dof, rbf_scale)
+        self.rbf = RBFNetwork.from_config(c.rbf, dof)
         m = self.rbf.n_neurons
         self.blocks = (("Khat", (m, dof)), ("varpi", ()))
         self.a = float(Fraction(c.m3, c.n3) - Fraction(c.m4, c.n4))

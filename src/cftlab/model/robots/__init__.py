@@ -2,5 +2,6 @@
 
 from .base import Robot
 from .two_link import TwoLinkArm, paper_parameters
+from .urdf import UrdfArm, from_urdf
 
-__all__ = ["Robot", "TwoLinkArm", "paper_parameters"]
+__all__ = ["Robot", "TwoLinkArm", "UrdfArm", "from_urdf", "paper_parameters"]

@@ -3,13 +3,17 @@ r"""The robot interface of the engine: :math:`M(q)\ddot q+C(q,\dot q)\dot q+g(q)
 A robot model is a :class:`Robot` part whose laws are
 
 * ``mass(P, i, q, M)``: the mass matrix :math:`M(q)` of robot ``i`` into the d x d array ``M``;
-* ``coriolis(P, i, q, qd, C)``: the Coriolis matrix :math:`C(q,\dot q)` (Property 2: :math:`\dot M-2C` skew);
+* ``bias(P, i, q, qd, h)``: the bias forces :math:`h=C(q,\dot q)\dot q+g(q)` (e.g. by Newton–Euler), **or**
+  ``coriolis(P, i, q, qd, C)``: the Coriolis matrix :math:`C(q,\dot q)` (Property 2: :math:`\dot M-2C` skew), from
+  which the engine composes :math:`h=C\dot q+g`;
 * ``gravity(P, i, q, g)``: the gravity vector :math:`g(q)`;
 * optionally ``solve(P, i, M, b, x)``: :math:`x=M^{-1}b` (default: Cholesky, :func:`cftlab.engine.linalg.spd_solve`).
 
-The bias forces :math:`C(q,\dot q)\dot q+g(q)` are composed by the engine from these laws (one definition
-each). The methods :meth:`Robot.inertia`, :meth:`Robot.coriolis`, :meth:`Robot.gravity` and
-:meth:`Robot.bias` evaluate the *same* compiled laws on numpy arrays of shape ``(..., N, d)``.
+The methods :meth:`Robot.inertia`, :meth:`Robot.coriolis`, :meth:`Robot.gravity` and :meth:`Robot.bias`
+evaluate the *same* compiled laws on numpy arrays of shape ``(..., N, d)``. For a robot with a ``bias`` law,
+:meth:`Robot.coriolis` is the Christoffel-consistent :math:`C` obtained from it by polarisation:
+:math:`c(x)=h(q,x)-g(q)=C(q,x)x` is a quadratic form, so
+:math:`C(q,\dot q)e_j=\tfrac12\,[c(\dot q+e_j)-c(\dot q)-c(e_j)]` exactly.
 """
 
 from __future__ import annotations
@@ -30,13 +34,15 @@ import numba as nb
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
-def eval_terms(P, Q, QD, M, C, G):
+def eval_terms(P, Q, QD, M, H, G):
     for r in range(Q.shape[0]):
         for i in range(Q.shape[1]):
             mass(P, i, Q[r, i], M[r, i])
-            coriolis(P, i, Q[r, i], QD[r, i], C[r, i])
+            @BIAS@
             gravity(P, i, Q[r, i], G[r, i])
 '''
+_BIAS_LAW = "bias(P, i, Q[r, i], QD[r, i], H[r, i])"
+_BIAS_CORIOLIS = """coriolis(P, i, Q[r, i], QD[r, i], H[r, i])"""
 
 
 class Robot(Part):
@@ -46,7 +52,18 @@ class Robot(Part):
     n_robots: int
     kind: ClassVar[str]
 
+    @classmethod
+    def dof_of(cls, cfg: object) -> int:
+        """Joints per robot of the model the validated table ``cfg`` describes (a class constant here)."""
+        return int(cls.dof)
+
+    @classmethod
+    def has_bias_law(cls) -> bool:
+        """True when the model gives the bias forces directly (law ``bias``) rather than ``coriolis``."""
+        return "bias" in cls.laws
+
     def _terms(self, q: Arr, qd: Arr | None = None) -> tuple[Arr, Arr, Arr]:
+        """(M, X, g): X is the bias h for robots with a ``bias`` law, the Coriolis matrix C otherwise."""
         from ...engine.codegen import load_module
 
         q = np.asarray(q, dtype=float)
@@ -58,21 +75,37 @@ class Robot(Part):
         lead = q.shape[:-2]
         Q = np.ascontiguousarray(q.reshape(-1, N, d))
         QD = np.ascontiguousarray(qd.reshape(-1, N, d))
+        has_bias = self.has_bias_law()
         M = np.zeros((Q.shape[0], N, d, d))
-        C = np.zeros((Q.shape[0], N, d, d))
+        X = np.zeros((Q.shape[0], N, d) if has_bias else (Q.shape[0], N, d, d))
         G = np.zeros((Q.shape[0], N, d))
-        ns = {k: v for k, v in type(self).laws.items() if k in ("mass", "coriolis", "gravity")}
-        mod = load_module(f"robot_{self.kind}".replace("-", "_"), _EVAL_SOURCE, ns)
-        mod.eval_terms(self.params(), Q, QD, M, C, G)
-        return M.reshape(*lead, N, d, d), C.reshape(*lead, N, d, d), G.reshape(*lead, N, d)
+        ns = {k: v for k, v in type(self).laws.items() if k in ("mass", "coriolis", "gravity", "bias")}
+        src = _EVAL_SOURCE.replace("@BIAS@", _BIAS_LAW if has_bias else _BIAS_CORIOLIS)
+        mod = load_module(f"robot_{self.kind}".replace("-", "_"), src, ns)
+        mod.eval_terms(self.params(), Q, QD, M, X, G)
+        return M.reshape(*lead, N, d, d), X.reshape(*lead, *X.shape[1:]), G.reshape(*lead, N, d)
 
     def inertia(self, q: Arr) -> Arr:
         """Mass matrix :math:`M(q)`, shape ``(..., N, d, d)``."""
         return self._terms(q)[0]
 
     def coriolis(self, q: Arr, qd: Arr) -> Arr:
-        r"""Coriolis matrix :math:`C(q,\dot q)`, shape ``(..., N, d, d)``."""
-        return self._terms(q, qd)[1]
+        r"""Coriolis matrix :math:`C(q,\dot q)`, shape ``(..., N, d, d)`` (by polarisation of ``bias`` when the
+        model has no ``coriolis`` law; see the module docstring)."""
+        if not self.has_bias_law():
+            return self._terms(q, qd)[1]
+        q = np.asarray(q, float)
+        qd = np.asarray(qd, float)
+        d = self.dof
+        g = self._terms(q)[2]
+        E = np.eye(d)
+
+        def c(x: Arr) -> Arr:
+            return self._terms(q, x)[1] - g
+
+        cq = c(qd)
+        cols = [0.5 * (c(qd + E[j]) - cq - c(np.broadcast_to(E[j], qd.shape))) for j in range(d)]
+        return np.stack(cols, axis=-1)
 
     def gravity(self, q: Arr) -> Arr:
         """Gravity vector :math:`g(q)`, shape ``(..., N, d)``."""
@@ -80,8 +113,10 @@ class Robot(Part):
 
     def bias(self, q: Arr, qd: Arr) -> Arr:
         r"""Bias forces :math:`C(q,\dot q)\dot q+g(q)`, shape ``(..., N, d)``."""
-        _, C, G = self._terms(q, qd)
-        return np.einsum("...ij,...j->...i", C, np.asarray(qd, float)) + G
+        _, X, G = self._terms(q, qd)
+        if self.has_bias_law():
+            return X
+        return np.einsum("...ij,...j->...i", X, np.asarray(qd, float)) + G
 
     def solve(self, q: Arr, b: Arr) -> Arr:
         """:math:`M(q)^{-1}b` (numpy, for users and tests)."""
