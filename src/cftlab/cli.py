@@ -115,6 +115,16 @@ def _summary_table(summary: dict[str, Any], title: str):
             if key == "peak_abs_tau_after" and short:
                 value = f"n/a (run shorter than {summary.get('after', 5.0):g} s)"
             t.add_row(label, value, unit)
+    for k, label in enumerate(summary.get("event_labels", ())):
+        t.add_row(f"event E{k + summary.get('index_base', 0)}", label, "")
+    for iv in summary.get("intervals", ()):   # runs with events: one row per interval (docs/model.md §12)
+        rs = iv["resettle_time_fine"]
+        obs = ("observer converged" if not iv["observer_not_converged"] else
+               f"observer NOT converged in cluster(s) {', '.join(map(str, iv['observer_not_converged']))}")
+        t.add_row(f"interval [{iv['t0']:g}, {iv['t1']:g}) s: {' '.join(iv['changes']) or 'no event'}",
+                  f"max|e| {iv['max_abs_e_end']:.3g} at end; within ±{iv['resettle_band_fine']:g} "
+                  + (f"{rs:.3g} s after start" if rs is not None else "never") + f"; {obs}"
+                  + ("" if iv["assumptions"] == "ok" else f"; assumptions lost: {iv['assumptions']}"), "")
     return t
 
 
@@ -408,7 +418,7 @@ def check(scenario: ScenarioArg = "paper", set_: SetOpt = None,
         sc = _load_or_generate(scenario, set_, generate)
         topo = sc.topology()
         rep = topo.check()
-        model = sc.build(check_graph=False)
+        model = sc.build(check_graph=False)   # the events' intervals are reported below, not refused
     except CftlabError as exc:
         _fail(str(exc))
     c, o = sc.controller, sc.observer
@@ -443,6 +453,18 @@ def check(scenario: ScenarioArg = "paper", set_: SetOpt = None,
                   f"{float(tree.mass.sum()):.4g} kg)")
     from .config.build import joint_limit_violations
 
+    if model.events is not None:   # Assumptions 1-2 on every topology interval of the events
+        from .config.build import interval_reports
+
+        for k, ((a, b), msg) in enumerate(interval_reports(model.events)):
+            act = [model.events.label(j) for j in model.events.describe()[k]["events"]]
+            t.add_row(f"events interval [{a:g}, {b:g}) s: {'; '.join(act) or 'no event'}",
+                      "Assumptions 1-2 ok" if msg is None else f"[bold yellow]{msg}[/]")
+    lost = []
+    if model.events is not None:
+        from .config.build import interval_reports
+
+        lost = [(sp, m) for sp, m in interval_reports(model.events) if m is not None]
     viol = joint_limit_violations(sc, model)
     if hasattr(model.plant, "joint_limits"):
         t.add_row("references and initial range within the joint limits",
@@ -450,6 +472,10 @@ def check(scenario: ScenarioArg = "paper", set_: SetOpt = None,
     t.add_row("integration", f"{sc.simulation.integrator}, dt = {sc.simulation.dt:g} s, "
               f"t_end = {sc.simulation.t_end:g} s, record every {sc.simulation.record_every:g} s")
     _console().print(t)
+    if lost and not sc.simulation.allow_assumption_violations:
+        (a, b), msg = lost[0]
+        _fail(f"events: on the interval [{a:g}, {b:g}) s the graph loses its assumptions: {msg}; set "
+              "simulation.allow_assumption_violations = true to run anyway")
 
 
 @app.command()
@@ -702,6 +728,57 @@ def study_learning(scenario: ScenarioArg = "paper-learning",
     con.print(t)
     con.print(f"wrote {out}/learning.csv, learning.json, learning.png, learning.pdf (samples in {out}/hfna, "
               f"{out}/ft-no-compensation)")
+
+
+@study_app.command("robustness")
+def study_robustness(scenario: ScenarioArg = "paper",
+                     controllers: Annotated[str, typer.Option(help="Controller kinds, comma-separated.")] =
+                     "hfna,ft-no-compensation,ntsm,pd-consensus",
+                     delay: Annotated[str, typer.Option(help="Communication delays in ms (> 0), comma-separated.")] =
+                     "5,10,20,50",
+                     noise: Annotated[str, typer.Option(help="Noise std on q in rad (10x on qd), comma-separated.")] =
+                     "0.0001,0.001,0.01",
+                     loss: Annotated[str, typer.Option(help="Packet-loss probabilities (0 < p < 1), comma-separated.")]
+                     = "0.1,0.3,0.5",
+                     samples: Annotated[int, typer.Option(help="Seeded initial draws per point.")] = 3,
+                     seed: Annotated[int, typer.Option(help="Root seed.")] = 0,
+                     t_end: Annotated[float | None, typer.Option(help="Horizon (default: the scenario's).")] = None,
+                     workers: Annotated[int, typer.Option(help="Local worker processes.")] = 1,
+                     scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address tcp://host:port.")]
+                     = None,
+                     set_: SetOpt = None,
+                     out: Annotated[Path, typer.Option(help="Output directory (resumable).")] = Path("runs/robustness"),
+                     progress: Annotated[bool, typer.Option(help="Show progress bars.")] = True) -> None:
+    """Delay, noise and packet loss, one at a time, for each controller: final error, settling, chattering."""
+    from rich.table import Table
+
+    from .errors import CftlabError
+    from .robustness import robustness_study
+
+    ctrls = [c.strip() for c in controllers.split(",") if c.strip()]
+    d, n, lo = _floats("--delay", delay), _floats("--noise", noise), _floats("--loss", loss)
+    if samples < 1:
+        _fail(f"--samples = {samples}: expected >= 1")
+    try:
+        sc = _load(scenario, set_)
+        res = robustness_study(sc, ctrls, d, n, lo, samples=samples, seed=seed, out=out, workers=workers,
+                               scheduler=scheduler, t_end=t_end, progress=progress)
+    except CftlabError as exc:
+        _fail(str(exc))
+    t = Table(title=f"robustness of {sc.name} ({samples} seeds per point; means)", header_style="bold")
+    for col in ("controller", "factor", "value", "final max|e|", "RMS e after 5 s", "within ±0.1 from",
+                "chattering", "settled", "failed"):
+        t.add_column(col, justify="right")
+
+    def f(v: Any) -> str:
+        return "-" if v is None else f"{v:.3g}"
+
+    for r in res["table"]:
+        t.add_row(r["controller"], r["factor"], f"{r['value']:g}", f(r["final_max_abs_e"]), f(r["rms_error_after"]),
+                  f(r["tracking_time"]), f(r["chattering"]), f"{r['settled']}/{samples}", str(r["failed"]))
+    con = _console()
+    con.print(t)
+    con.print(f"wrote {out}/robustness.csv, robustness.json, robustness.png, robustness.pdf")
 
 
 @app.command()

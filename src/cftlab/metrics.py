@@ -77,7 +77,64 @@ def summary(ds: xr.Dataset, observer_tol: float = 1e-2, band: float = 0.1, fine_
         # settled: every |e_i| inside the band from some time on until the end of the run
         "settled": tracking_time(ds, band) is not None,
     }
-    return {k: _clean(v) for k, v in out.items()}
+    out = {k: _clean(v) for k, v in out.items()}
+    if "event_t0" in ds.attrs:
+        import json
+
+        out["event_labels"] = json.loads(ds.attrs["event_labels"])
+        out["index_base"] = int(ds.attrs.get("index_base", 0))
+        out["intervals"] = interval_metrics(ds, observer_tol, band, fine_band)
+    return out
+
+
+def interval_metrics(ds: xr.Dataset, observer_tol: float = 1e-2, band: float = 0.1,
+                     fine_band: float = 0.01) -> list[dict[str, Any]]:
+    """Per interval of the events (docs/model.md §12): the active events, the graph assumptions, max |e| and
+    max |x̃| at the interval's end, the times to re-settle into ±band and ±fine_band after the interval starts
+    (None: not within the interval), and the clusters whose observer has not converged (max |x̃|, |ṽ|, |ã| of
+    their robots over the interval's last tenth above ``observer_tol``)."""
+    import json
+
+    t = ds["time"].values
+    e = np.abs(ds["e"].values).max(axis=(1, 2))
+    obs = np.max([np.abs(ds[k].values).max(axis=2) for k in ("xtilde", "vtilde", "atilde")], axis=0)   # (T, N)
+    cl = ds["cluster"].values
+    labels = json.loads(ds.attrs["event_labels"])
+    starts = np.atleast_1d(ds.attrs["event_starts"])
+    base = int(ds.attrs.get("index_base", 0))
+    active = json.loads(ds.attrs["event_active"])
+    assume = json.loads(ds.attrs["event_assumptions"])
+    out = []
+    for k, (a, b) in enumerate(zip(np.atleast_1d(ds.attrs["event_t0"]), np.atleast_1d(ds.attrs["event_t1"]),
+                                   strict=True)):
+        last = k == len(active) - 1
+        m = (t >= a) & ((t <= b) if last else (t < b))
+        if not m.any():
+            continue
+        idx = np.flatnonzero(m)
+        tt, ee = t[idx], e[idx]
+        tail = idx[tt >= a + 0.9 * (tt[-1] - a)]
+        bad = sorted({int(c) for c in np.unique(cl) if obs[np.ix_(tail, np.flatnonzero(cl == c))].max() > observer_tol})
+        prev = set(active[k - 1]) if k else set()
+        out.append({"t0": float(a), "t1": float(b), "events": [labels[j] for j in active[k]],
+                    "changes": [f"+E{j + base}" for j in active[k] if j not in prev and starts[j] == a]
+                    + [f"-E{j + base}" for j in sorted(prev - set(active[k]))],
+                    "assumptions": assume[k] or "ok", "max_abs_e_end": float(ee[-1]),
+                    "max_abs_xtilde_end": float(np.abs(ds["xtilde"].values[idx[-1]]).max()),
+                    "resettle_time": _resettle(tt, ee, a, band), "resettle_band": band,
+                    "resettle_time_fine": _resettle(tt, ee, a, fine_band), "resettle_band_fine": fine_band,
+                    "observer_not_converged": bad})
+    return out
+
+
+def _resettle(tt: NDArray[np.float64], ee: NDArray[np.float64], a: float, band: float) -> float | None:
+    """Time after ``a`` from which ``ee`` stays within ``band`` to the end of the samples (None: never)."""
+    out_band = np.flatnonzero(ee > band)
+    if out_band.size == 0:
+        return 0.0
+    if out_band[-1] + 1 < ee.size:
+        return float(tt[out_band[-1] + 1] - a)
+    return None
 
 
 def comparison_metrics(ds: xr.Dataset, band: float = 0.1, after: float = 5.0,

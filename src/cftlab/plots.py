@@ -153,12 +153,31 @@ def _legend_panel(d: int) -> int:
     return _layout(d)[1] - 1
 
 
+def mark_events(ax, res, labels: bool = True) -> None:
+    """Vertical lines at the start (solid) and end (dotted) of every event of the run, numbered as in the
+    scenario's ``[[events]]`` list (from graph.index_base); nothing for a run without events."""
+    ds = res.ds
+    if "event_starts" not in ds.attrs:
+        return
+    base = int(ds.attrs.get("index_base", 0))
+    sc = res.scenario
+    for k, e in enumerate(sc.events):
+        a, b = e.span(sc.simulation.t_end)
+        ax.axvline(a, color="0.35", lw=0.7, ls="-", zorder=0)
+        if np.isfinite(b) and b < sc.simulation.t_end:
+            ax.axvline(b, color="0.35", lw=0.7, ls=":", zorder=0)
+        if labels:
+            ax.annotate(f"E{k + base}", (a, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -10),
+                        textcoords="offset points", fontsize=7, color="0.25")
+
+
 def _per_robot(ax, res, var: str, axis: int, ylabel: str, title: str, legend: bool = False) -> None:
     ds = res.ds
     t = ds["time"].values
     cols, styles = _colors(res)
     for i, rb in enumerate(ds["robot"].values):
         ax.plot(t, ds[var].values[:, i, axis], color=cols[i], ls=styles[i], label=f"robot {rb}")
+    mark_events(ax, res)
     ax.set_xlabel("time $t$ (s)")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
@@ -440,6 +459,42 @@ def arms(res, times: Sequence[float] | None = None):
     return fig
 
 
+def events(res):
+    """The run against its events: max_i |e_i|(t) and, per cluster, max |x̃| (log scales), with the events
+    marked and listed (runs with ``[[events]]``)."""
+    import json
+
+    plt = _plt()
+    ds = res.ds
+    t = ds["time"].values
+    e = np.abs(ds["e"].values).max(axis=(1, 2))
+    xt = np.abs(ds["xtilde"].values).max(axis=2)
+    cl = ds["cluster"].values
+    cols, _ = _colors(res)
+    labels = json.loads(ds.attrs.get("event_labels", "[]"))
+    base = int(ds.attrs.get("index_base", 0))
+    with style():
+        fig, axes = plt.subplots(1, 2, figsize=(12, 4.4), constrained_layout=True, sharex=True)
+        axes[0].semilogy(t, np.maximum(e, 1e-12), color="k", lw=1.0)
+        axes[0].set_ylabel(r"$\max_i\,|e_i|$ (rad)")
+        axes[0].set_title("(a) tracking error, worst robot and joint")
+        for c in np.unique(cl):
+            i0 = int(np.flatnonzero(cl == c)[0])
+            axes[1].semilogy(t, np.maximum(xt[:, cl == c].max(axis=1), 1e-12), color=cols[i0], lw=1.0,
+                             label=f"cluster {c}")
+        axes[1].set_ylabel(r"$\max_{i\in V_k}|\tilde x_i|$ (rad)")
+        axes[1].set_title("(b) observer error per cluster")
+        axes[1].legend(loc="lower left")
+        for ax in axes:
+            mark_events(ax, res)
+            ax.set_xlabel("time $t$ (s)")
+        text = "\n".join(f"E{k + base}: {lab}" for k, lab in enumerate(labels))
+        fig.suptitle(f"{ds.attrs.get('scenario_name', '')}: the run against its events")
+        axes[1].text(0.36, 0.45, text, transform=axes[1].transAxes, ha="center", va="center", fontsize=6.5,
+                     bbox={"boxstyle": "round", "fc": "white", "ec": "0.7", "alpha": 0.9})
+    return fig
+
+
 def _is_urdf(res) -> bool:
     try:
         return res.scenario.robots.model == "urdf"
@@ -459,6 +514,8 @@ def save_figures(res, out: str | Path, baseline=None, formats: Sequence[str] = (
     figs = {name: f(res) for name, f in FIGURES.items()}
     if _is_urdf(res):
         figs["arms"] = arms(res)
+    if "event_starts" in res.ds.attrs:
+        figs["events"] = events(res)
     if baseline is not None:
         figs["fig11"] = fig11(res, baseline)
     for name, fig in figs.items():

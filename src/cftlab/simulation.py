@@ -210,6 +210,8 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
     if stream_to is not None and len(seeds) != 1:
         raise ValueError("simulate_batch: stream_to needs exactly one seed")
     model = sc.build()
+    if model.events is not None:   # sensor noise and packet loss are drawn from the sample's seed
+        model.events.set_seeds(seeds)
     s = sc.simulation
     if s.adaptive:
         n = stride = 0
@@ -525,6 +527,19 @@ def _dataset(model, sc: Scenario, ts: np.ndarray, rec: np.ndarray, sig: np.ndarr
         "wall_time_s": float(wall), "batch_size": int(batch),
         "initial_state": _initial_text(sc),
     }
+    ev = model.events
+    if ev is not None:   # the intervals of the events and what is active on each (docs/model.md §12)
+        import json
+
+        from .config.build import interval_reports
+
+        spans = ev.intervals
+        attrs["event_t0"] = np.asarray([a for a, _ in spans], float)
+        attrs["event_t1"] = np.asarray([b for _, b in spans], float)
+        attrs["event_labels"] = json.dumps([ev.label(k) for k in range(len(ev.events))])
+        attrs["event_starts"] = np.asarray([e.span(ev.t_end)[0] for e in ev.events], float)
+        attrs["event_active"] = json.dumps([row["events"] for row in ev.describe()])
+        attrs["event_assumptions"] = json.dumps([m for _, m in interval_reports(ev)])
     coords: dict[str, Any] = {"time": np.asarray(ts, float), "robot": robots, "axis": np.arange(1, d + 1),
                               "leader": leaders}
     if lay.n_neurons:

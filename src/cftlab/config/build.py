@@ -80,8 +80,48 @@ def build_system(sc: Any, check_graph: bool = True) -> Any:
     dist = _part("disturbance", lambda: Disturbance(sc.disturbance, dof=d))
     s = sc.simulation
     record = {"Khat": "full" if s.record_khat else "norm"}
+    events = None
+    if sc.events:
+        from ..model.events import EventSet
+
+        events = _part("events", lambda: EventSet(sc, topo, d))
+        if check_graph:
+            check_intervals(sc, events)
     return System(topo, leaders, plant, nominal, np.asarray(sc.formation.offsets, float),
-                  FixedTimeObserver(sc.observer), ctrl, Actuator(sc.actuator), dist, s.integrator, record)
+                  FixedTimeObserver(sc.observer), ctrl, Actuator(sc.actuator), dist, s.integrator, record, events)
+
+
+def interval_reports(events: Any) -> list[tuple[tuple[float, float], str | None]]:
+    """Assumptions 1-2 on every topology interval of the events: ``[((t0, t1), None or the violation)]``."""
+    from ..errors import TopologyError
+
+    out = []
+    for (a, b), topo in zip(events.intervals, events.topologies, strict=True):
+        try:
+            topo.check()
+            out.append(((a, b), None))
+        except TopologyError as exc:
+            out.append(((a, b), str(exc)))
+    return out
+
+
+def check_intervals(sc: Any, events: Any) -> None:
+    """Refuse (or, with ``simulation.allow_assumption_violations``, warn about) an interval of the events that
+    loses Assumption 1 or 2."""
+    import warnings
+
+    from ..errors import CftlabWarning, TopologyError
+
+    bad = [(sp, msg) for sp, msg in interval_reports(events) if msg is not None]
+    if not bad:
+        return
+    (a, b), msg = bad[0]
+    text = (f"events: on the interval [{a:g}, {b:g}) s the graph loses its assumptions: {msg}"
+            + (f" (and {len(bad) - 1} more interval(s))" if len(bad) > 1 else ""))
+    if sc.simulation.allow_assumption_violations:
+        warnings.warn(text, CftlabWarning, stacklevel=3)
+        return
+    raise TopologyError(text + "; set simulation.allow_assumption_violations = true to run anyway")
 
 
 def sample_initial(sc: Any, seed: int | np.random.SeedSequence) -> tuple[Any, ...]:

@@ -73,7 +73,9 @@ def _import_plugins(data: dict[str, Any], allow: bool) -> None:
             raise ScenarioError(f"plugins.{k}", f"= {name!r}: cannot import ({type(exc).__name__}: {exc})") from None
 
 
-_UNION_TAGS = {"circle", "sinusoid", "polynomial", "python"}
+_UNION_TAGS = {"circle", "sinusoid", "polynomial", "python",   # leader kinds and event kinds (tags, not keys)
+               "edge_drop", "edge_add", "edge_weight", "robot_silent", "pin_drop", "actuator", "sensor_noise",
+               "comm_delay", "packet_loss"}
 
 
 def _clean_loc(loc: tuple[Any, ...]) -> str:

@@ -17,6 +17,7 @@ from ..engine.tableau import ADAPTIVE, TABLEAUX
 from ..errors import RuleError
 from ..model.actuator import ActuatorConfig
 from ..model.disturbance import DisturbanceConfig
+from ..model.events import event_config
 from ..model.local.hfna import HFNAConfig
 from ..model.observer import ObserverConfig
 
@@ -40,6 +41,7 @@ class SimulationCfg(Config):
     max_step: PosFloat | None = None
     min_step: PosFloat = 1e-12
     stability_check: bool = True
+    allow_assumption_violations: bool = False   # run although an events interval loses Assumption 1 or 2
 
     @field_validator("integrator")
     @classmethod
@@ -194,6 +196,7 @@ class ScenarioBase(Config):
     actuator: ActuatorConfig = Field(default_factory=ActuatorConfig)
     observer: ObserverConfig = Field(default_factory=ObserverConfig)
     initial: InitialCfg = Field(default_factory=InitialCfg)
+    events: list[event_config] = Field(default_factory=list)   # type: ignore[valid-type]
 
     _source: str = PrivateAttr(default="<memory>")
     _allow_python: bool = PrivateAttr(default=False)
@@ -249,6 +252,11 @@ class ScenarioBase(Config):
             for i, row in enumerate(rows):
                 if len(row) != d:
                     return [(f"initial.{name}.{i}", f"= {row}: expected d = {d} values")]
+        from ..model.events import check_events
+
+        bad = check_events(self)
+        if bad:
+            return bad
         s = self.simulation
         from ..engine.tableau import n_steps
 

@@ -48,6 +48,7 @@ bx = oxi + i * 3 * D
 for k in range(D):
     q[k] = Y[oq + i * D + k]
     qd[k] = Y[oqd + i * D + k]
+@EVENTS_AT@
 for r_ in range(3):
     for k in range(D):
         acc = 0.0
@@ -60,19 +61,20 @@ for k in range(D):
     xh[k] = Y[bx + k]
     vh[k] = Y[bx + D + k]
     ah[k] = Y[bx + 2 * D + k]
-    e[k] = q[k] - off[i, k] - xh[k]
-    ed[k] = qd[k] - vh[k]
-nom_mass(PN, i, q, M0)
+    e[k] = qm[k] - off[i, k] - xh[k]
+    ed[k] = qdm[k] - vh[k]
+nom_mass(PN, i, qm, M0)
 @NOM_BIAS@
 true_mass(PT, i, q, M)
 @TRUE_BIAS@
 for j in range(NC):
     cst[j] = Y[oc + i * NC + j]
-ctrl_law(PC, i, ts, q, qd, e, ed, ah, M0, hn, cst, dcs, tau1, tau2, s, nn, work)
+ctrl_law(PC, i, ts, qm, qdm, e, ed, ah, M0, hn, cst, dcs, tau1, tau2, s, nn, work)
 for j in range(NC):
     DY[oc + i * NC + j] = dcs[j]
 for k in range(D):
     psi[k] = act_law(PA, tau1[k] + tau2[k])
+    @FAULT@
     rh[k] = psi[k] - ht[k] - dist[k]
 true_solve(PT, i, M, rh, qdd)
 for k in range(D):
@@ -100,22 +102,42 @@ if wsig:
         SG[i, 13, k] = ah[k] - G[ci, 2, k]
 """
 
-_BIAS_LAW = "{m}_bias({P}, i, q, qd, {h})"
+_BIAS_LAW = "{m}_bias({P}, i, {q}, {qd}, {h})"
 _BIAS_CORIOLIS = """\
-{m}_coriolis({P}, i, q, qd, {C})
-{m}_gravity({P}, i, q, {h})
+{m}_coriolis({P}, i, {q}, {qd}, {C})
+{m}_gravity({P}, i, {q}, {h})
 for k in range(D):
     u0 = {h}[k]
     for j in range(D):
-        u0 += {C}[k, j] * qd[j]
+        u0 += {C}[k, j] * {qd}[j]
     {h}[k] = u0"""
 
 
 def _bias(robot: Any, m: str) -> str:
-    """The bias forces h = C(q, qd) qd + g(q) of the true (``m = "true"``) or nominal model: its ``bias`` law, or
-    composed from its ``coriolis`` and ``gravity`` laws (docs/model.md §5)."""
-    P, h, C = ("PT", "ht", "C") if m == "true" else ("PN", "hn", "C0")
-    return (_BIAS_LAW if robot.has_bias_law() else _BIAS_CORIOLIS).format(m=m, P=P, h=h, C=C)
+    """The bias forces h = C(q, qd) qd + g(q) of the true (``m = "true"``, at the true state) or nominal model (at
+    the measured state qm, qdm): its ``bias`` law, or composed from its ``coriolis`` and ``gravity`` laws
+    (docs/model.md §5)."""
+    P, h, C, q, qd = ("PT", "ht", "C", "q", "qd") if m == "true" else ("PN", "hn", "C0", "qm", "qdm")
+    return (_BIAS_LAW if robot.has_bias_law() else _BIAS_CORIOLIS).format(m=m, P=P, h=h, C=C, q=q, qd=qd)
+
+
+_OBS_SUM = "acc += ldata[p_] * Y[oxi + indices[p_] * 3 * D + r_ * D + k]"
+_OBS_PIN = "acc += bpin[i] * (Y[bx + r_ * D + k] - G[ci, r_, k])"
+
+
+def _robot_source(robot: str, ev: Any) -> str:
+    """The robot block with the events' hooks (docs/model.md §12): the interval's graph and pinning, measured
+    q and qd, actuator faults, delayed or lost neighbour information. Every hook is emitted when the scenario
+    has any event, so that one kernel serves every event mix of a configuration (each hook reads its
+    interval's table and does nothing where the table says nothing happens); without events the hooks vanish
+    and the kernel is the event-free one."""
+    if ev is None or not ev.any:
+        return _expand(_expand(robot, "EVENTS_AT", "qm = q\nqdm = qd"), "FAULT", "pass")
+    robot = robot.replace(_OBS_SUM, "acc += PE.ldata[iv, p_] * (Y[oxi + indices[p_] * 3 * D + r_ * D + k] if "
+                          "indices[p_] == i else neighbour(PE, b, iv, ts, Y, oxi, p_, indices[p_], r_ * D + k, 3 * D))")
+    robot = robot.replace(_OBS_PIN, "acc += PE.bpin[iv, i] * (Y[bx + r_ * D + k] - G[ci, r_, k])")
+    at = "iv = interval_at(PE, ts)\nmeasure(PE, b, iv, ts, i, q, qd, qm, qdm)"
+    return _expand(_expand(robot, "EVENTS_AT", at), "FAULT", "psi[k] = actuate_fault(PE, iv, i, k, psi[k])")
 
 
 _STEPS = """\
@@ -123,6 +145,7 @@ r0 = (k0 + stride - 1) // stride
 FAIL[b] = -1
 for kk in range(k0, k1):
     t0 = kk * h
+    @STEP_START@
     for st in range(S):
         ts = t0 + Cc[st] * h
         if st > 0:
@@ -154,6 +177,7 @@ for kk in range(k0, k1):
         break
     for i in range(N):
         @PROJECT@
+    @STEP_END@
 if FAIL[b] < 0 and final and k1 % stride == 0:
     ts = k1 * h
     leaders_at(PL, ts, G)
@@ -209,7 +233,7 @@ while r < rlim and r < nrt:
         DY = KS[st]
         wsig = False
         eval_one(ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K,
-                 PL, PD, PO, PC, PA, PT, PN)
+                 PL, PD, PO, PC, PA, PT, PN, PE)
     ST[b, 11] += S
     acc = 0.0
     for j in range(n):
@@ -314,7 +338,7 @@ Y = x
 DY = KS[0]
 wsig = False
 eval_one(ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K,
-         PL, PD, PO, PC, PA, PT, PN)
+         PL, PD, PO, PC, PA, PT, PN, PE)
 ST[b, 11] += 1
 """
 
@@ -324,7 +348,7 @@ ts = RT[r]
 DY = DZ
 wsig = True
 eval_one(ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K,
-         PL, PD, PO, PC, PA, PT, PN)
+         PL, PD, PO, PC, PA, PT, PN, PE)
 r_ = r
 r = r - rbase
 @RECORD@
@@ -349,9 +373,10 @@ if b == 0:
                 RLEAD[r, kq, rr, k] = G[kq, rr, k]
 """
 
-_SCRATCH_NAMES = ("q", "qd", "xh", "vh", "ah", "e", "ed", "M0", "C0", "M", "C", "hn", "ht", "tau1", "tau2", "s", "nn",
-                  "psi", "rh", "qdd", "cst", "dcs", "work")
-_SCRATCH = ("q = np.empty(D); qd = np.empty(D); xh = np.empty(D); vh = np.empty(D); ah = np.empty(D); "
+_SCRATCH_NAMES = ("q", "qd", "qm", "qdm", "xh", "vh", "ah", "e", "ed", "M0", "C0", "M", "C", "hn", "ht", "tau1",
+                  "tau2", "s", "nn", "psi", "rh", "qdd", "cst", "dcs", "work")
+_SCRATCH = ("q = np.empty(D); qd = np.empty(D); qm = np.empty(D); qdm = np.empty(D); xh = np.empty(D); "
+            "vh = np.empty(D); ah = np.empty(D); "
             "e = np.empty(D); ed = np.empty(D); M0 = np.empty((D, D)); C0 = np.empty((D, D)); "
             "M = np.empty((D, D)); C = np.empty((D, D)); hn = np.empty(D); ht = np.empty(D); tau1 = np.empty(D); "
             "tau2 = np.empty(D); s = np.empty(D); nn = np.empty(D); psi = np.empty(D); rh = np.empty(D); "
@@ -509,8 +534,10 @@ class System:
 
     def __init__(self, topology: Any, leaders: Any, plant: Any, nominal: Any, offsets: Arr, observer: Any,
                  controller: Any, actuator: Any, disturbance: Any, integrator: str = "rk4",
-                 record: dict[str, str] | None = None) -> None:
+                 record: dict[str, str] | None = None, events: Any = None) -> None:
         N = topology.n
+        self.events = events if events is not None and events.any else None
+        self._no_events: Any = None
         d = plant.dof
         if plant.n_robots != N or nominal.n_robots != N:
             raise ConfigError(f"robots: {plant.n_robots} true and {nominal.n_robots} nominal robots for a graph of {N}")
@@ -538,6 +565,9 @@ class System:
         self.indptr = L.indptr.astype(np.int64)
         self.indices = L.indices.astype(np.int64)
         self.ldata = L.data.astype(float)
+        if self.events is not None:   # the union pattern of every interval's Laplacian (docs/model.md §12)
+            self.indptr, self.indices = self.events.indptr, self.events.indices
+            self.ldata = np.ascontiguousarray(self.events.ldata[0])
         self.bpin = np.ascontiguousarray(topology.pinning, dtype=float)
         self.cluster_of = np.ascontiguousarray(topology.cluster_of, dtype=np.int64)
 
@@ -565,6 +595,11 @@ class System:
                     ns[f"{m}_{k}"] = laws[k]
         if self.has_projection:
             ns["ctrl_project"] = type(self.controller).laws["project"]
+        if self.events is not None and self.events.any:
+            from ..model import events as ev_laws
+
+            for k in ("interval_at", "measure", "actuate_fault", "neighbour", "remember", "deliver"):
+                ns[k] = getattr(ev_laws, k)
         for j, f in enumerate(self.leaders.laws()):
             ns[f"leader_{j}"] = f
         return ns
@@ -592,7 +627,15 @@ class System:
                                 f"REC[r, b, i, {pos}] = math.sqrt(acc)")
         record = _expand(_RECORD, "REC_CTRL", "\n".join(rec_ctrl) or "pass")
         robot = _expand(_expand(_ROBOT, "NOM_BIAS", _bias(self.nominal, "nom")), "TRUE_BIAS", _bias(self.plant, "true"))
-        steps = _expand(_expand(_STEPS, "ROBOT", robot), "RECORD", record)
+        ev = self.events
+        robot = _robot_source(robot, ev)
+        start, end = "pass", "pass"
+        if ev is not None and ev.any:   # the delay line and the packets (no-ops without delay or loss)
+            start = ("if kk == 0:\n    remember(PE, b, 0, x, oxi, N * 3 * D)\n"
+                     "deliver(PE, b, kk, t0, x, oxi, indptr, indices, N)")
+            end = "remember(PE, b, kk + 1, x, oxi, N * 3 * D)"
+        steps = _expand(_expand(_STEPS, "STEP_START", start), "STEP_END", end)
+        steps = _expand(_expand(steps, "ROBOT", robot), "RECORD", record)
         calls = "\n".join(f"    leader_{j}(PL[{j}], t, G)" for j in range(len(self.leaders.laws())))
         work = int(getattr(self.controller, "work_size", d))
         src = tmpl.replace("@PARTS@", parts).replace("@D@", str(d)).replace("@NC@", str(lay.nc))
@@ -625,7 +668,17 @@ class System:
         return (lay.n_robots, lay.oq, lay.oqd, lay.oxi, lay.oc, self.indptr, self.indices, self.ldata, self.bpin,
                 self.cluster_of, self.offsets, len(self.leaders), self.leaders.params(), self.disturbance.params(),
                 self.observer.params(), self.controller.params(), self.actuator.params(), self.plant.params(),
-                self.nominal.params())
+                self.nominal.params(), self._event_params())
+
+    def _event_params(self, lo: int = 0, hi: int | None = None) -> Any:
+        """The events' tables (a one-interval set without events: the kernel does not read it then)."""
+        if self.events is not None:
+            return self.events.params(lo, hi)
+        if self._no_events is None:
+            from ..model.events import EventSet
+
+            self._no_events = EventSet.empty(self.n_robots, self.dof)
+        return self._no_events.params(0, None)
 
     # ------------------------------------------------------------------ evaluation
     def _check_state(self, X: Arr, what: str) -> None:
@@ -688,6 +741,8 @@ class System:
             return "serial"
         if batch >= 2:
             return "samples"
+        if self.events is not None and self.events.network:   # the delay line lives in the serial step loop
+            return "serial"
         return "robots" if self.n_robots >= ROBOTS_MODE_MIN else "serial"
 
     def run(self, X: Arr, k0: int, k1: int, h: float, stride: int, final: bool, mode: str | None = None
@@ -709,6 +764,10 @@ class System:
             raise ValueError(f"mode = {mode!r}: expected 'serial', 'samples' or 'robots'")
         if mode == "robots" and B != 1:
             raise ValueError("mode 'robots' advances a single sample")
+        if mode == "robots" and self.events is not None and self.events.network:
+            mode = "serial"
+        if self.events is not None and k0 == 0:
+            self.events.prepare(B)
         nr = self.n_records(k0, k1, stride, final)
         lay = self.layout
         REC = np.zeros((nr, B, lay.n_robots, lay.n_rec), dtype=np.float32)
@@ -739,7 +798,8 @@ class System:
             Sj = np.zeros((nr, hi - lo, lay.n_robots, len(SIGNALS), lay.dof), dtype=np.float32)
             Lj = np.zeros_like(RLEAD)
             Fj = np.full(hi - lo, -1, dtype=np.int64)
-            fn(Xj, int(k0), int(k1), float(h), int(stride), bool(final), hA, hB, cc, Rj, Sj, Lj, Fj, *consts)
+            fn(Xj, int(k0), int(k1), float(h), int(stride), bool(final), hA, hB, cc, Rj, Sj, Lj, Fj, *consts[:-1],
+               self._event_params(lo, hi))
             X[lo:hi], REC[:, lo:hi], RSIG[:, lo:hi], FAIL[lo:hi] = Xj, Rj, Sj, Fj
             if lo == 0:
                 RLEAD[...] = Lj
