@@ -5,7 +5,10 @@ warm-up call, in the same invocation:
 
 1. ``none``        no events (the event-free kernel);
 2. ``hooks``       one actuator event at t = 14.9 s: every hook is in the kernel and reads its tables all run;
-3. ``paper-faults`` the packaged scenario's five events (link failure, actuator fault, noise, 5 ms delay, 20 %
+3. ``edge-drop``, ``actuator``, ``noise``, ``delay``, ``loss``: one event of that kind active for the whole run
+                   (link 6 -> 7 dropped; robot 3 joint 1 at 50 %; noise 1 mrad / 10 mrad/s on every robot; 5 ms
+                   delay; 20 % packet loss);
+4. ``paper-faults`` the packaged scenario's five events (link failure, actuator fault, noise, 5 ms delay, 20 %
                    packet loss) on the same system.
 
 Repeated ``--repeat`` times (default 5); the table quotes the minimum and the median, and the ratios use the
@@ -62,7 +65,13 @@ def main() -> None:
     a = ap.parse_args()
     load0 = os.getloadavg()[0]
     cases = {"none": [], "hooks": [{"kind": "actuator", "robots": [3], "joints": [1], "effectiveness": 0.5,
-                                    "t": 14.9}], "paper-faults": None}
+                                    "t": 14.9}],
+             "edge-drop": [{"kind": "edge_drop", "edge": [6, 7], "t": 0.0}],
+             "actuator": [{"kind": "actuator", "robots": [3], "joints": [1], "effectiveness": 0.5, "t": 0.0}],
+             "noise": [{"kind": "sensor_noise", "sigma_q": 1e-3, "sigma_qd": 1e-2, "t": 0.0}],
+             "delay": [{"kind": "comm_delay", "delay": 0.005, "t": 0.0}],
+             "loss": [{"kind": "packet_loss", "p": 0.2, "t": 0.0}],
+             "paper-faults": None}
     rows = {}
     for name, evs in cases.items():
         model, x0 = _system(evs)

@@ -157,9 +157,13 @@ def test_noise_reaches_the_controller_not_the_plant(base):
 # ------------------------------------------------------------------------------ the laws
 @nb.njit
 def _delayed_many(E, s, j, col, w3):
-    out = np.empty(s.size)
+    """Both paths of the delay line: ``delayed`` (packets) and ``neighbour`` with a ``delay_point`` (stages)."""
+    out = np.empty((2, s.size))
+    Y = np.zeros(1)
     for k in range(s.size):
-        out[k] = ev.delayed(E, 0, s[k], j, col, w3)
+        out[0, k] = ev.delayed(E.hist, E.hist0, E.h, 0, s[k], j, col, w3)
+        s0, s1, w, before = ev.delay_point(E.hist, E.h, s[k])
+        out[1, k] = ev.neighbour(E.held, E.hist, E.hist0, 0.0, 1.0, s0, s1, w, before, 0, Y, 0, 0, j, col, w3)
     return out
 
 
@@ -177,29 +181,31 @@ def test_delay_line_interpolates_a_linear_history_exactly():
         es.hist[0, k % L] = 1.0 + 2.0 * (k * h) + np.arange(6.0)
     s = np.linspace((kk - L + 1) * h, kk * h - 1e-9, 50)
     got = _delayed_many(es.params(), s, 1, 2, w3)
-    np.testing.assert_allclose(got, 1.0 + 2.0 * s + 5.0, rtol=0, atol=1e-12)
-    assert _delayed_many(es.params(), np.array([-0.5, 0.0]), 1, 2, w3).tolist() == [5.0, 5.0]
+    np.testing.assert_allclose(got[0], 1.0 + 2.0 * s + 5.0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got[1], 1.0 + 2.0 * s + 5.0, rtol=0, atol=1e-12)
+    assert _delayed_many(es.params(), np.array([-0.5, 0.0]), 1, 2, w3).tolist() == [[5.0, 5.0], [5.0, 5.0]]
 
 
 @nb.njit
 def _gauss_many(seed, n, i, k):
-    out = np.empty(n)
+    out = np.empty((2, n))
     for a in range(n):
-        out[a] = ev.gauss(seed, a, i, k)
+        out[0, a], out[1, a] = ev.gauss(seed, a, i, k)
     return out
 
 
 def test_counter_noise_is_standard_normal_and_independent():
     seed = np.uint64(12345)
-    x = _gauss_many(seed, 40000, 3, 1)
-    y = _gauss_many(seed, 40000, 3, 2)
-    z = _gauss_many(np.uint64(12346), 40000, 3, 1)
-    for v in (x, y, z):
+    x, x2 = _gauss_many(seed, 40000, 3, 1)
+    y = _gauss_many(seed, 40000, 3, 2)[0]
+    z = _gauss_many(np.uint64(12346), 40000, 3, 1)[0]
+    assert abs(np.corrcoef(x, x2)[0, 1]) < 0.03   # the pair (q's and qd's noise) is independent too
+    for v in (x, x2, y, z):
         assert abs(v.mean()) < 4 / np.sqrt(v.size)
         assert abs(v.std() - 1.0) < 0.02
         assert abs((v**4).mean() - 3.0) < 0.15          # Gaussian kurtosis
     assert abs(np.corrcoef(x, y)[0, 1]) < 0.03 and abs(np.corrcoef(x, z)[0, 1]) < 0.03
-    assert np.array_equal(x, _gauss_many(seed, 40000, 3, 1))
+    assert np.array_equal(x, _gauss_many(seed, 40000, 3, 1)[0])
 
 
 def test_packet_loss_keeps_the_fraction_p():
@@ -277,3 +283,28 @@ def test_packaged_paper_faults_runs_and_reports_every_interval():
     r = CliRunner().invoke(app, ["check", "paper-faults"], env={"COLUMNS": "250"})
     assert r.exit_code == 0, r.output
     assert r.output.count("Assumptions 1-2 ok") == 6
+
+
+def test_robustness_study_is_seeded_resumable_and_complete(tmp_path):
+    """``cftlab study robustness`` in miniature: two controllers, one value per factor, one seed, 2 s. Every
+    (controller, factor, value) row is there, with 0 the shared event-free run; a second call computes nothing."""
+    from cftlab.robustness import robustness_study
+
+    sc = cft.load_scenario("paper")
+    kw = {"controllers": ["hfna", "ft-no-compensation"], "delay_ms": [5.0], "noise": [1e-3], "loss": [0.2],
+          "samples": 1, "seed": 3, "out": tmp_path, "t_end": 2.0, "progress": False}
+    res = robustness_study(sc, **kw)
+    rows = {(r["controller"], r["factor"], r["value"]): r for r in res["table"]}
+    assert len(rows) == 2 * 3 * 2
+    for c in ("hfna", "ft-no-compensation"):
+        zero = [rows[(c, f, 0.0)]["final_max_abs_e"] for f in ("delay", "noise", "loss")]
+        assert zero[0] == zero[1] == zero[2] and zero[0] is not None
+        assert rows[(c, "delay", 5.0)]["final_max_abs_e"] != zero[0]
+        assert all(r["failed"] == 0 for k, r in rows.items() if k[0] == c)
+    for f in ("robustness.csv", "robustness.json", "robustness.png", "robustness.pdf"):
+        assert (tmp_path / f).stat().st_size > 0
+    again = robustness_study(sc, **kw)
+    assert all(v["computed"] == 0 for v in again["sweeps"].values())
+    assert again["table"] == res["table"]
+    with pytest.raises(cft.errors.ConfigError, match=r"^--delay = \[0\.0\]: expected values > 0"):
+        robustness_study(sc, **{**kw, "delay_ms": [0.0]})

@@ -18,7 +18,6 @@ depend on :math:`\alpha_1` and runs once per :math:`\beta`. Output::
 from __future__ import annotations
 
 import csv
-import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
@@ -39,10 +38,6 @@ def sample_metrics(ds: Any) -> dict[str, Any]:
 
     return learning_metrics(ds)
 
-
-def _mean(rows: list[dict[str, Any]], key: str) -> float | None:
-    v = [float(r[key]) for r in rows if r.get(key) not in (None, "")]
-    return float(np.mean(v)) if v else None
 
 
 def _read(out: Path) -> list[dict[str, Any]]:
@@ -70,7 +65,7 @@ def learning_study(scenario: Any, alpha1: Sequence[float] = (0.1, 1.0, 10.0, 100
     """
     from .config import load_scenario
     from .errors import ConfigError
-    from .sweep import run_sweep
+    from .sweep import mean_of, run_sweep, write_study
 
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     alpha1, beta = [float(a) for a in alpha1], [float(b) for b in beta]
@@ -100,8 +95,8 @@ def learning_study(scenario: Any, alpha1: Sequence[float] = (0.1, 1.0, 10.0, 100
             row: dict[str, Any] = {"beta": b, "alpha1": a, "samples": samples,
                                    "hfna_failed": len(hb) - len(hok), "baseline_failed": len(fb) - len(fok)}
             for m in METRICS:
-                row[f"hfna_{m}"] = _mean(hok, m)
-                row[f"baseline_{m}"] = _mean(fok, m)
+                row[f"hfna_{m}"] = mean_of(hok, m)
+                row[f"baseline_{m}"] = mean_of(fok, m)
             row["hfna_settled"] = sum(r["tracking_time"] not in (None, "") for r in hok)
             row["baseline_settled"] = sum(r["tracking_time"] not in (None, "") for r in fok)
             he, fe = row["hfna_rms_error_after"], row["baseline_rms_error_after"]
@@ -111,27 +106,9 @@ def learning_study(scenario: Any, alpha1: Sequence[float] = (0.1, 1.0, 10.0, 100
            "baseline": BASELINE, "record_every": base["simulation.record_every"], "table": table,
            "sweeps": {k: {kk: v[kk] for kk in ("total", "ok", "failed", "computed", "skipped")}
                       for k, v in stats.items()}}
-    _write(res, out)
+    write_study(res, out, "learning", plot_learning)
     return res
 
-
-def _write(res: dict[str, Any], out: Path) -> None:
-    from .sweep import _atomic_write
-
-    table = res["table"]
-
-    def write_csv(p: Path) -> None:
-        with p.open("w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(table[0]))
-            w.writeheader()
-            for r in table:
-                w.writerow({k: ("" if v is None else v) for k, v in r.items()})
-
-    _atomic_write(out / "learning.csv", write_csv)
-    _atomic_write(out / "learning.json", lambda p: p.write_text(json.dumps(res, indent=1) + "\n"))
-    fig = plot_learning(res)
-    fig.savefig(out / "learning.png", dpi=130)
-    fig.savefig(out / "learning.pdf")
 
 
 def _grid(res: dict[str, Any], key: str) -> np.ndarray:

@@ -17,7 +17,6 @@ chattering (total variation of τ per second after 5 s). Output::
 from __future__ import annotations
 
 import csv
-import json
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -46,10 +45,6 @@ def sample_metrics(ds: Any) -> dict[str, Any]:
             "chattering": m["chattering"]}
 
 
-def _mean(rows: list[dict[str, Any]], key: str) -> float | None:
-    v = [float(r[key]) for r in rows if r.get(key) not in (None, "")]
-    return float(np.mean(v)) if v else None
-
 
 def robustness_study(scenario: Any, controllers: Sequence[str] = ("hfna", "ft-no-compensation", "ntsm",
                                                                   "pd-consensus"),
@@ -72,7 +67,7 @@ def robustness_study(scenario: Any, controllers: Sequence[str] = ("hfna", "ft-no
     from .config import load_scenario
     from .errors import ConfigError
     from .registry import CONTROLLERS
-    from .sweep import run_sweep
+    from .sweep import mean_of, run_sweep, write_study
 
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     values = {"delay": [float(v) for v in delay_ms], "noise": [float(v) for v in noise],
@@ -126,34 +121,16 @@ def robustness_study(scenario: Any, controllers: Sequence[str] = ("hfna", "ft-no
                 row: dict[str, Any] = {"controller": ctrl, "factor": factor, "value": v, "samples": samples,
                                        "failed": failed}
                 for m in METRICS:
-                    row[m] = _mean(ok, m)
+                    row[m] = mean_of(ok, m)
                 row["settled"] = sum(r["tracking_time"] not in (None, "") for r in ok)
                 table.append(row)
     res = {"scenario": sc.name, "controllers": list(controllers), "values": values, "samples": samples,
            "seed": seed, "t_end": raw["simulation"]["t_end"], "table": table,
            "sweeps": {k: {kk: v[kk] for kk in ("total", "ok", "failed", "computed", "skipped")}
                       for k, v in stats.items()}}
-    _write(res, out)
+    write_study(res, out, "robustness", plot_robustness)
     return res
 
-
-def _write(res: dict[str, Any], out: Path) -> None:
-    from .sweep import _atomic_write
-
-    table = res["table"]
-
-    def write_csv(p: Path) -> None:
-        with p.open("w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(table[0]))
-            w.writeheader()
-            for r in table:
-                w.writerow({k: ("" if v is None else v) for k, v in r.items()})
-
-    _atomic_write(out / "robustness.csv", write_csv)
-    _atomic_write(out / "robustness.json", lambda p: p.write_text(json.dumps(res, indent=1) + "\n"))
-    fig = plot_robustness(res)
-    fig.savefig(out / "robustness.png", dpi=130)
-    fig.savefig(out / "robustness.pdf")
 
 
 def plot_robustness(res: dict[str, Any]):
@@ -171,6 +148,7 @@ def plot_robustness(res: dict[str, Any]):
         xs = [0.0, *res["values"][f]]
         for i, m in enumerate(METRICS):
             ax = axes[i, j]
+            finite = []
             for c, ctrl in enumerate(res["controllers"]):
                 ys = []
                 for v in xs:
@@ -179,9 +157,13 @@ def plot_robustness(res: dict[str, Any]):
                     y = None if r is None else r[m]
                     ys.append(np.nan if y is None else y)
                 ax.plot(range(len(xs)), ys, marker="o", ms=3.5, lw=1.2, color=cmap(c % 10), label=ctrl)
+                finite += [y for y in ys if np.isfinite(y) and y > 0]
             ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs])
-            if m != "tracking_time":
+            if m != "tracking_time" and finite:
                 ax.set_yscale("log")
+            if not finite:
+                ax.text(0.5, 0.5, "no data (run shorter than the metric's window, or never settled)",
+                        transform=ax.transAxes, ha="center", va="center", fontsize=7, color="0.4")
             if j == 0:
                 ax.set_ylabel(LABELS[m], fontsize=8)
             if i == len(METRICS) - 1:

@@ -183,6 +183,33 @@ def _atomic_write(path: Path, writer: Callable[[Path], None]) -> None:
         Path(tmp).unlink(missing_ok=True)
 
 
+def mean_of(rows: list[dict[str, Any]], key: str) -> float | None:
+    """Mean of ``key`` over the rows of a sweep's metrics table where it has a value (None: none has)."""
+    v = [float(r[key]) for r in rows if r.get(key) not in (None, "")]
+    return float(sum(v) / len(v)) if v else None
+
+
+def write_study(res: dict[str, Any], out: Path, stem: str, plot: Callable[[dict[str, Any]], Any]) -> None:
+    """The outputs of a study built on sweeps: ``stem.csv`` (``res["table"]``, one row per dict), ``stem.json``
+    (``res``) and ``stem.png`` / ``stem.pdf`` (``plot(res)``), each written atomically."""
+    import csv
+
+    table = res["table"]
+
+    def write_csv(p: Path) -> None:
+        with p.open("w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(table[0]))
+            w.writeheader()
+            for r in table:
+                w.writerow({k: ("" if v is None else v) for k, v in r.items()})
+
+    _atomic_write(out / f"{stem}.csv", write_csv)
+    _atomic_write(out / f"{stem}.json", lambda p: p.write_text(json.dumps(res, indent=1) + "\n"))
+    fig = plot(res)
+    fig.savefig(out / f"{stem}.png", dpi=130)
+    fig.savefig(out / f"{stem}.pdf")
+
+
 def _sample_path(out: Path, idx: int, failed: bool = False, metrics: bool = False) -> Path:
     return out / "samples" / (f"{idx:06d}.failed.json" if failed else f"{idx:06d}.json" if metrics else
                               f"{idx:06d}.nc")

@@ -128,16 +128,33 @@ _OBS_PIN = "acc += bpin[i] * (Y[bx + r_ * D + k] - G[ci, r_, k])"
 def _robot_source(robot: str, ev: Any) -> str:
     """The robot block with the events' hooks (docs/model.md §12): the interval's graph and pinning, measured
     q and qd, actuator faults, delayed or lost neighbour information. Every hook is emitted when the scenario
-    has any event, so that one kernel serves every event mix of a configuration (each hook reads its
-    interval's table and does nothing where the table says nothing happens); without events the hooks vanish
-    and the kernel is the event-free one."""
+    has any event, so that one kernel serves every event mix of a configuration; each hook is gated by the
+    interval's flags (computed once per stage by :data:`_EVENTS_STAGE`), so an interval where nothing happens
+    costs a few branches. Without events the hooks vanish and the kernel is the event-free one."""
     if ev is None or not ev.any:
         return _expand(_expand(robot, "EVENTS_AT", "qm = q\nqdm = qd"), "FAULT", "pass")
-    robot = robot.replace(_OBS_SUM, "acc += PE.ldata[iv, p_] * (Y[oxi + indices[p_] * 3 * D + r_ * D + k] if "
-                          "indices[p_] == i else neighbour(PE, b, iv, ts, Y, oxi, p_, indices[p_], r_ * D + k, 3 * D))")
-    robot = robot.replace(_OBS_PIN, "acc += PE.bpin[iv, i] * (Y[bx + r_ * D + k] - G[ci, r_, k])")
-    at = "iv = interval_at(PE, ts)\nmeasure(PE, b, iv, ts, i, q, qd, qm, qdm)"
-    return _expand(_expand(robot, "EVENTS_AT", at), "FAULT", "psi[k] = actuate_fault(PE, iv, i, k, psi[k])")
+    robot = robot.replace(_OBS_SUM, "acc += LD[p_] * (Y[oxi + indices[p_] * 3 * D + r_ * D + k] if (not net or "
+                          "indices[p_] == i) else ENB[b, p_, r_ * D + k])")
+    robot = robot.replace(_OBS_PIN, "acc += BP[i] * (Y[bx + r_ * D + k] - G[ci, r_, k])")
+    at = ("if noisy:\n    for k in range(D):\n        qn[k] = EQM[b, i, k]\n        qdn[k] = EQM[b, i, D + k]\n"
+          "    qm = qn\n    qdm = qdn\nelse:\n    qm = q\n    qdm = qd")
+    fault = "if act:\n    psi[k] = actuate_fault(AE, AB, AS, AV, iv, i, k, psi[k])"
+    return _expand(_expand(robot, "EVENTS_AT", at), "FAULT", fault)
+
+
+# once per stage, before the robot loop: the interval and its tables (events only)
+_EVENTS_STAGE = """\
+iv = interval_at(PE, ts)
+LD = PE.ldata[iv]
+BP = PE.bpin[iv]
+ELP = PE.ploss[iv]
+ETAU = PE.tau[iv]
+net = ELP > 0.0 or ETAU > 0.0
+act = PE.act_on[iv]
+noisy = PE.noise_on[iv]
+AE, AB, AS, AV = PE.eff, PE.bias, PE.stuck, PE.stuck_val
+ENB = PE.nb
+EQM = PE.qm"""
 
 
 _STEPS = """\
@@ -373,9 +390,9 @@ if b == 0:
                 RLEAD[r, kq, rr, k] = G[kq, rr, k]
 """
 
-_SCRATCH_NAMES = ("q", "qd", "qm", "qdm", "xh", "vh", "ah", "e", "ed", "M0", "C0", "M", "C", "hn", "ht", "tau1",
+_SCRATCH_NAMES = ("q", "qd", "qn", "qdn", "xh", "vh", "ah", "e", "ed", "M0", "C0", "M", "C", "hn", "ht", "tau1",
                   "tau2", "s", "nn", "psi", "rh", "qdd", "cst", "dcs", "work")
-_SCRATCH = ("q = np.empty(D); qd = np.empty(D); qm = np.empty(D); qdm = np.empty(D); xh = np.empty(D); "
+_SCRATCH = ("q = np.empty(D); qd = np.empty(D); qn = np.empty(D); qdn = np.empty(D); xh = np.empty(D); "
             "vh = np.empty(D); ah = np.empty(D); "
             "e = np.empty(D); ed = np.empty(D); M0 = np.empty((D, D)); C0 = np.empty((D, D)); "
             "M = np.empty((D, D)); C = np.empty((D, D)); hn = np.empty(D); ht = np.empty(D); tau1 = np.empty(D); "
@@ -598,7 +615,7 @@ class System:
         if self.events is not None and self.events.any:
             from ..model import events as ev_laws
 
-            for k in ("interval_at", "measure", "actuate_fault", "neighbour", "remember", "deliver"):
+            for k in ("interval_at", "measure", "actuate_fault", "gather", "remember", "deliver"):
                 ns[k] = getattr(ev_laws, k)
         for j, f in enumerate(self.leaders.laws()):
             ns[f"leader_{j}"] = f
@@ -654,6 +671,14 @@ class System:
                       else "pass")
         src = _expand(src, "PROJECT", "ctrl_project(PC, i, x, oc + i * NC)" if proj else "pass")
         src = src.replace("@NC1@", str(max(lay.nc, 1))).replace("@NW1@", str(max(work, 1)))
+        if ev is not None and ev.any:   # the interval's tables once per stage, before every robot loop
+            src = re.sub(r"(?m)^( *)dist_law\(PD, ts, dist\)$",
+                         lambda m: m.group(0) + "\n" + "\n".join(m.group(1) + ln for ln in _EVENTS_STAGE.splitlines()),
+                         src)
+            # and the neighbour states as received (delay, packets) once per stage and sample
+            src = re.sub(r"(?m)^( *)(for i in range\([^)]*\):\n\1    ci = cl\[i\])",
+                         r"\1if net:\n\1    gather(PE, b, iv, ts, Y, oxi, indptr, indices, N, 3 * D)\n"
+                         r"\1if noisy:\n\1    measure(PE, b, iv, ts, Y, oq, oqd, N, D)\n\1\2", src)
         return src
 
     @cached_property

@@ -15,8 +15,8 @@ tabulates per interval
   controller sees (:math:`\hat e`, :math:`\dot{\hat e}`, the nominal model and the control law; the plant and the
   recorded tracking error e use the true state). The noise is a piecewise-constant function of time on the step
   grid, :math:`n(t)=\nu_{\lfloor t/h\rfloor}`, drawn by a counter-based generator (splitmix64 of the sample's
-  seed, the step, the robot, the joint), so it is reproducible from the seed and independent of chunking,
-  batching and threads;
+  seed, the step, the robot, the joint; one Box–Muller pair per joint gives its q and q̇ noise), so it is
+  reproducible from the seed and independent of chunking, batching and threads;
 * a communication delay τ on neighbour information: robot i uses :math:`\xi_j(t-\tau)` of its neighbours
   (its own :math:`\xi_i(t)` and the leader's :math:`\gamma_0(t)` undelayed), linearly interpolated in a ring
   buffer of the observer states on the step grid (:math:`\xi_j(s)=\xi_j(0)` for s ≤ 0);
@@ -265,11 +265,17 @@ class EventParams(NamedTuple):
     sqd: Arr                     # (NI, N)
     tau: Arr                     # (NI,): communication delay (0: none)
     ploss: Arr                   # (NI,): packet-loss probability
+    act_on: NDArray[np.bool_]    # (NI,): an actuator fault is active
+    noise_on: NDArray[np.bool_]  # (NI,): sensor noise is active
     h: float                     # the step size (noise, delay and loss grid)
     seeds: NDArray[np.uint64]    # (B,): noise / loss seed per sample
     hist: Arr                    # (B, L, N * 3 * d): ring buffer of observer states (delay)
     hist0: Arr                   # (B, N * 3 * d): observer states at t = 0
     held: Arr                    # (B, nnz, 3 * d): last received neighbour states (packet loss)
+    nb: Arr                      # (B, nnz, 3 * d): neighbour states as received in the current stage
+    qm: Arr                      # (B, N, 2d): measured q, qd in the current stage
+    nval: Arr                    # (B, N, 2d): the noise draws of step nstep (a cache)
+    nstep: NDArray[np.int64]     # (B, N)
 
 
 @law
@@ -301,63 +307,97 @@ def uniform(seed, a, b, c):
 
 @law
 def gauss(seed, a, b, c):
-    """A standard normal number from the counter (Box–Muller on two uniforms)."""
+    """Two independent standard normal numbers from the counter (Box–Muller on two uniforms)."""
     u1 = uniform(seed, a, b, 2 * c)
     u2 = uniform(seed, a, b, 2 * c + 1)
-    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+    r = math.sqrt(-2.0 * math.log(u1))
+    return r * math.cos(2.0 * math.pi * u2), r * math.sin(2.0 * math.pi * u2)
 
 
 @law
-def measure(E, b, iv, ts, i, q, qd, qm, qdm):
-    """The measured q and q̇ of robot i at time ts (sample b): true values plus the interval's noise."""
-    d = q.shape[0]
-    sq = E.sq[iv, i]
-    sqd = E.sqd[iv, i]
-    if sq == 0.0 and sqd == 0.0:
-        for k in range(d):
-            qm[k] = q[k]
-            qdm[k] = qd[k]
-        return
+def measure(E, b, iv, ts, Y, oq, oqd, N, d):
+    """The measured q and q̇ of every robot at time ts (sample b, interval iv): the true values plus the
+    interval's noise, into ``E.qm[b]`` (once per stage; the draws of a step are cached, since its stages share
+    them)."""
     step = int(math.floor(ts / E.h + 1e-9))   # noqa: RUF046 (numba)
     seed = E.seeds[b]
-    for k in range(d):
-        qm[k] = q[k] + (sq * gauss(seed, step, i, k) if sq > 0.0 else 0.0)
-        qdm[k] = qd[k] + (sqd * gauss(seed, step, i, d + k) if sqd > 0.0 else 0.0)
+    for i in range(N):
+        sq = E.sq[iv, i]
+        sqd = E.sqd[iv, i]
+        if E.nstep[b, i] != step and (sq > 0.0 or sqd > 0.0):
+            for k in range(d):   # the pair: q's and qd's noise of joint k
+                E.nval[b, i, k], E.nval[b, i, d + k] = gauss(seed, step, i, k)
+            E.nstep[b, i] = step
+        for k in range(d):
+            E.qm[b, i, k] = Y[oq + i * d + k] + (sq * E.nval[b, i, k] if sq > 0.0 else 0.0)
+            E.qm[b, i, d + k] = Y[oqd + i * d + k] + (sqd * E.nval[b, i, d + k] if sqd > 0.0 else 0.0)
 
 
 @law
-def actuate_fault(E, iv, i, k, psi):
-    """The torque the faulty actuator k of robot i applies for the commanded ψ."""
-    if E.stuck[iv, i, k]:
-        return E.stuck_val[iv, i, k]
-    return E.eff[iv, i, k] * psi + E.bias[iv, i, k]
+def actuate_fault(eff, bias, stuck, stuck_val, iv, i, k, psi):
+    """The torque the faulty actuator k of robot i applies for the commanded ψ in interval iv (the tables of
+    :class:`EventParams`)."""
+    if stuck[iv, i, k]:
+        return stuck_val[iv, i, k]
+    return eff[iv, i, k] * psi + bias[iv, i, k]
 
 
 @law
-def delayed(E, b, s, j, col, w3):
+def delayed(hist, hist0, h, b, s, j, col, w3):
     """Observer entry ``col`` of robot j (``w3`` = 3d entries per robot) at the past time s, linear between the
-    stored steps."""
+    stored steps (``hist``: the ring of step states, ``hist0``: the initial state, ``h``: the step)."""
     if s <= 0.0:
-        return E.hist0[b, j * w3 + col]
-    L = E.hist.shape[1]
-    kf = s / E.h
+        return hist0[b, j * w3 + col]
+    L = hist.shape[1]
+    kf = s / h
     k = int(math.floor(kf))   # noqa: RUF046 (numba)
     w = kf - k
-    a = E.hist[b, k % L, j * w3 + col]
-    c = E.hist[b, (k + 1) % L, j * w3 + col]
+    a = hist[b, k % L, j * w3 + col]
+    c = hist[b, (k + 1) % L, j * w3 + col]
     return a + w * (c - a)
 
 
 @law
-def neighbour(E, b, iv, ts, Y, oxi, p, j, col, w3):
-    """Entry ``col`` of neighbour j's observer state as its receiver gets it over link p: the held packet under
-    packet loss, else the delayed state, else the current one."""
-    if E.ploss[iv] > 0.0:
-        return E.held[b, p, col]
-    tau = E.tau[iv]
+def delay_point(hist, h, s):
+    """Where the past time s falls in the delay line: (slot of step floor(s/h), slot of the next step, weight,
+    s <= 0); computed once per stage, since every link of a stage looks back to the same time."""
+    L = max(hist.shape[1], 1)
+    kf = s / h
+    k = int(math.floor(kf))   # noqa: RUF046 (numba)
+    return k % L, (k + 1) % L, kf - k, s <= 0.0
+
+
+@law
+def neighbour(held, hist, hist0, ploss, tau, s0, s1, w, before, b, Y, oxi, p, j, col, w3):
+    """Entry ``col`` of neighbour j's observer state as its receiver gets it over link p, in an interval with
+    loss probability ``ploss`` and delay ``tau`` (``s0, s1, w, before``: :func:`delay_point` of t - tau): the
+    held packet under packet loss, else the delayed state (linear between the stored steps), else the current
+    one."""
+    if ploss > 0.0:
+        return held[b, p, col]
     if tau <= 0.0:
         return Y[oxi + j * w3 + col]
-    return delayed(E, b, ts - tau, j, col, w3)
+    if before:
+        return hist0[b, j * w3 + col]
+    a = hist[b, s0, j * w3 + col]
+    return a + w * (hist[b, s1, j * w3 + col] - a)
+
+
+@law
+def gather(E, b, iv, ts, Y, oxi, indptr, indices, N, w3):
+    """Every link's neighbour state as received at time ts in interval iv, into ``E.nb[b]`` (once per stage:
+    the robot loop then reads plain numbers)."""
+    ploss = E.ploss[iv]
+    tau = E.tau[iv]
+    s0, s1, w, before = delay_point(E.hist, E.h, ts - tau)
+    for i in range(N):
+        for p in range(indptr[i], indptr[i + 1]):
+            j = indices[p]
+            if j == i:
+                continue
+            for col in range(w3):
+                E.nb[b, p, col] = neighbour(E.held, E.hist, E.hist0, ploss, tau, s0, s1, w, before, b, Y, oxi, p, j,
+                                            col, w3)
 
 
 @law
@@ -393,7 +433,7 @@ def deliver(E, b, kk, t0, x, oxi, indptr, indices, N):
                 continue
             for col in range(w3):
                 if tau > 0.0:
-                    E.held[b, q, col] = delayed(E, b, t0 - tau, j, col, w3)
+                    E.held[b, q, col] = delayed(E.hist, E.hist0, E.h, b, t0 - tau, j, col, w3)
                 else:
                     E.held[b, q, col] = x[oxi + j * w3 + col]
 
@@ -539,6 +579,10 @@ class EventSet:
         self.hist = np.zeros((B, self.hist_len, n_xi if self.delay else 0))
         self.hist0 = np.zeros((B, n_xi))
         self.held = np.zeros((B, len(self.indices) if self.loss else 0, 3 * self.d))
+        self.nb = np.zeros((B, len(self.indices) if (self.delay or self.loss) else 0, 3 * self.d))
+        self.qm = np.zeros((B, self.N if self.noise else 0, 2 * self.d))
+        self.nval = np.zeros((B, self.N if self.noise else 0, 2 * self.d))
+        self.nstep = np.full((B, self.N if self.noise else 0), -1, dtype=np.int64)
 
     def set_seeds(self, seeds: Any) -> None:
         """The noise / packet-loss seed of each sample of the next run (the run's seeds)."""
@@ -550,9 +594,12 @@ class EventSet:
     def params(self, lo: int = 0, hi: int | None = None) -> EventParams:
         """The tables, with the per-sample buffers of samples lo..hi-1 (a thread's share of a batch)."""
         sl = slice(lo, hi)
+        act = (np.any(self.stuck, axis=(1, 2)) | np.any(self.eff != 1.0, axis=(1, 2))
+               | np.any(self.bias != 0.0, axis=(1, 2)))
+        noise = np.any(self.sq > 0.0, axis=1) | np.any(self.sqd > 0.0, axis=1)
         return EventParams(self.tb, self.ldata, self.bpin, self.eff, self.bias, self.stuck, self.stuck_val, self.sq,
-                           self.sqd, self.tau, self.ploss, self.h, self.seeds[sl], self.hist[sl], self.hist0[sl],
-                           self.held[sl])
+                           self.sqd, self.tau, self.ploss, act, noise, self.h, self.seeds[sl], self.hist[sl],
+                           self.hist0[sl], self.held[sl], self.nb[sl], self.qm[sl], self.nval[sl], self.nstep[sl])
 
     def label(self, k: int) -> str:
         """A short description of event k (user numbering), e.g. ``edge_drop 2->3 [6, 9) s``."""

@@ -376,6 +376,16 @@ def kinematics(P, q, K):
 
 
 @law
+def inertia_times(P, i, k, m, hx, hy, hz, wx, wy, wz, vx, vy, vz):
+    r"""The spatial inertia of body k of robot i times the motion (ω, v): :math:`(\bar I\omega+h\times v,\;
+    m v-h\times\omega)`, as six numbers (n then f)."""
+    return (P.Ib[i, k, 0, 0] * wx + P.Ib[i, k, 0, 1] * wy + P.Ib[i, k, 0, 2] * wz + (hy * vz - hz * vy),
+            P.Ib[i, k, 1, 0] * wx + P.Ib[i, k, 1, 1] * wy + P.Ib[i, k, 1, 2] * wz + (hz * vx - hx * vz),
+            P.Ib[i, k, 2, 0] * wx + P.Ib[i, k, 2, 1] * wy + P.Ib[i, k, 2, 2] * wz + (hx * vy - hy * vx),
+            m * vx - (hy * wz - hz * wy), m * vy - (hz * wx - hx * wz), m * vz - (hx * wy - hy * wx))
+
+
+@law
 def rnea(P, i, q, qd, out):
     r"""RNEA at :math:`\ddot q=0` (eq. (U.2)): ``out`` = :math:`C(q,\dot q)\dot q+g(q)` of robot i.
 
@@ -438,19 +448,9 @@ def rnea(P, i, q, qd, out):
         vx, vy, vz = W[k, 1, 0], W[k, 1, 1], W[k, 1, 2]
         bx, by, bz = W[k, 2, 0], W[k, 2, 1], W[k, 2, 2]
         ax_, ay_, az_ = W[k, 3, 0], W[k, 3, 1], W[k, 3, 2]
-        # I v = (Ib w + h x v, m v - h x w), I a likewise
-        nvx = P.Ib[i, k, 0, 0] * wx + P.Ib[i, k, 0, 1] * wy + P.Ib[i, k, 0, 2] * wz + (hy * vz - hz * vy)
-        nvy = P.Ib[i, k, 1, 0] * wx + P.Ib[i, k, 1, 1] * wy + P.Ib[i, k, 1, 2] * wz + (hz * vx - hx * vz)
-        nvz = P.Ib[i, k, 2, 0] * wx + P.Ib[i, k, 2, 1] * wy + P.Ib[i, k, 2, 2] * wz + (hx * vy - hy * vx)
-        fvx = m * vx - (hy * wz - hz * wy)
-        fvy = m * vy - (hz * wx - hx * wz)
-        fvz = m * vz - (hx * wy - hy * wx)
-        nax = P.Ib[i, k, 0, 0] * bx + P.Ib[i, k, 0, 1] * by + P.Ib[i, k, 0, 2] * bz + (hy * az_ - hz * ay_)
-        nay = P.Ib[i, k, 1, 0] * bx + P.Ib[i, k, 1, 1] * by + P.Ib[i, k, 1, 2] * bz + (hz * ax_ - hx * az_)
-        naz = P.Ib[i, k, 2, 0] * bx + P.Ib[i, k, 2, 1] * by + P.Ib[i, k, 2, 2] * bz + (hx * ay_ - hy * ax_)
-        fax = m * ax_ - (hy * bz - hz * by)
-        fay = m * ay_ - (hz * bx - hx * bz)
-        faz = m * az_ - (hx * by - hy * bx)
+        # I v and I a (spatial inertia times a motion vector, :func:`inertia_times`)
+        nvx, nvy, nvz, fvx, fvy, fvz = inertia_times(P, i, k, m, hx, hy, hz, wx, wy, wz, vx, vy, vz)
+        nax, nay, naz, fax, fay, faz = inertia_times(P, i, k, m, hx, hy, hz, bx, by, bz, ax_, ay_, az_)
         # f = I a + v x* (I v) with v x* (n, f) = (w x n + v x f, w x f)
         W[k, 4, 0] = nax + (wy * nvz - wz * nvy) + (vy * fvz - vz * fvy)
         W[k, 4, 1] = nay + (wz * nvx - wx * nvz) + (vz * fvx - vx * fvz)
