@@ -190,10 +190,12 @@ def test_animation_of_urdf_arms_is_3d(runs, tmp_path):
         assert im.n_frames == 3
 
 
-@pytest.mark.parametrize("kind", ["ft-no-compensation", "smc-sign", "pd-consensus", "ntsm"])
-def test_every_controller_evaluates_on_the_panda(kind):
-    """Every controller kind builds and evaluates on d = 7, and the recorded signals satisfy the plant equation
-    M q̈ = ψ − h − d with the URDF dynamics (regression check of the assembly on a URDF arm)."""
+@pytest.mark.parametrize("kind", ["ntsm", "pd-consensus"])
+def test_other_controllers_evaluate_on_the_panda(kind):
+    """Baseline controllers build and evaluate on d = 7, and the recorded signals satisfy the plant equation
+    M q̈ = ψ − h − d with the URDF dynamics (regression check of the assembly on a URDF arm; every kind runs on
+    d = 3 in test_three_link_scenario.py, and hfna on d = 6 and 7 above: each kind here is one more ~25 s
+    kernel compile, so two stand for the rest)."""
     sc = cft.load_scenario("panda", [f"controller.kind={kind}"])
     model = sc.build()
     rng = np.random.default_rng(0)
