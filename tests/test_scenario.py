@@ -100,3 +100,10 @@ def test_graph_errors_surface_at_build(paper):
     sc = paper.with_overrides(["graph.edges.10=[1, 4, 2.0]"])  # breaks the zero-sum pair of robot 4
     with pytest.raises(cft.errors.TopologyError, match="Assumption 2 violated: robot 4 \\(cluster 2\\)"):
         sc.build()
+
+
+def test_a_robot_pinned_twice_is_an_error():
+    """Two pinning entries for one robot used to overwrite each other silently (last wins)."""
+    with pytest.raises(ScenarioError, match=r"^graph\.pinning\.3 = \[1, 2\.0\]: robot 1 is pinned twice \(also "
+                       r"pinning\.0\); give each pinned robot once"):
+        cft.load_scenario("paper", ["graph.pinning=[[1, 1.0], [4, 1.0], [8, 1.0], [1, 2.0]]"])

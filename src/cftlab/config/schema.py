@@ -87,6 +87,13 @@ class GraphCfg(Config):
             if any(float(v) != int(v) for v in idx):
                 raise RuleError(f"{k}", f"= {row}: robot indices must be whole numbers")
             out.append([*(int(v) for v in idx), *row[n_idx:]])
+        if info.field_name == "pinning":   # a second entry for a robot would silently replace the first
+            seen: dict[int, int] = {}
+            for k, row in enumerate(out):
+                if row[0] in seen:
+                    raise RuleError(f"{k}", f"= {row}: robot {row[0]} is pinned twice (also pinning.{seen[row[0]]});"
+                                    " give each pinned robot once")
+                seen[int(row[0])] = k
         return out
 
 
