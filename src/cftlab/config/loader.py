@@ -73,17 +73,23 @@ def _import_plugins(data: dict[str, Any], allow: bool) -> None:
             raise ScenarioError(f"plugins.{k}", f"= {name!r}: cannot import ({type(exc).__name__}: {exc})") from None
 
 
-_UNION_TAGS = {"circle", "sinusoid", "polynomial", "python",   # leader kinds and event kinds (tags, not keys)
-               "edge_drop", "edge_add", "edge_weight", "robot_silent", "pin_drop", "actuator", "sensor_noise",
-               "comm_delay", "packet_loss"}
+def _union_tags() -> set[str]:
+    """The discriminator tags pydantic puts in an error's location (leader kinds, registered ones included,
+    and event kinds): they are not keys of the file."""
+    from .. import registry
+    from ..model.events import EVENT_KINDS
+
+    events = {c.model_fields["kind"].annotation.__args__[0] for c in EVENT_KINDS}
+    return set(registry.LEADERS) | events
 
 
 def _clean_loc(loc: tuple[Any, ...]) -> str:
     """Key path of a pydantic error location, without union-member tags."""
     parts: list[str] = []
+    tags = _union_tags()
     for i, p in enumerate(loc):
         p = str(p)
-        if i > 0 and str(loc[i - 1]).isdigit() and p in _UNION_TAGS:
+        if i > 0 and str(loc[i - 1]).isdigit() and p in tags:
             continue
         if not (p.isidentifier() or p.isdigit()):
             continue
