@@ -453,18 +453,16 @@ def check(scenario: ScenarioArg = "paper", set_: SetOpt = None,
                   f"{float(tree.mass.sum()):.4g} kg)")
     from .config.build import joint_limit_violations
 
+    lost = []
     if model.events is not None:   # Assumptions 1-2 on every topology interval of the events
-        from .config.build import interval_reports
-
-        for k, ((a, b), msg) in enumerate(interval_reports(model.events)):
-            act = [model.events.label(j) for j in model.events.describe()[k]["events"]]
+        ev = model.events
+        for row, msg in zip(ev.describe(), ev.assumptions, strict=True):
+            a, b = row["t0"], row["t1"]
+            act = [ev.label(j) for j in row["events"]]
             t.add_row(f"events interval [{a:g}, {b:g}) s: {'; '.join(act) or 'no event'}",
                       "Assumptions 1-2 ok" if msg is None else f"[bold yellow]{msg}[/]")
-    lost = []
-    if model.events is not None:
-        from .config.build import interval_reports
-
-        lost = [(sp, m) for sp, m in interval_reports(model.events) if m is not None]
+            if msg is not None:
+                lost.append(((a, b), msg))
     viol = joint_limit_violations(sc, model)
     if hasattr(model.plant, "joint_limits"):
         t.add_row("references and initial range within the joint limits",

@@ -144,6 +144,7 @@ def robot_of(res: Any) -> Any:
 
 def draw_arms(ax: Any, res: Any, robot: Any, q: Arr, colors: list[Any], *, alpha: float = 0.9) -> list[Any]:
     """Draw every arm of ``res`` at the joint angles ``q`` (N, d) on the 3-D axes ``ax``; returns the artists."""
+    from matplotlib.colors import to_rgb
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     cfg = res.scenario.robots.true
@@ -158,7 +159,7 @@ def draw_arms(ax: Any, res: Any, robot: Any, q: Arr, colors: list[Any], *, alpha
         n = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
         n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
         shade = 0.45 + 0.55 * np.abs(n @ light)
-        base_rgb = np.asarray(__import__("matplotlib.colors", fromlist=["to_rgb"]).to_rgb(colors[i]))
+        base_rgb = np.asarray(to_rgb(colors[i]))
         fc = np.clip(shade[:, None] * (0.35 + 0.65 * base_rgb[None, :]), 0, 1)
         coll = Poly3DCollection(tris, facecolors=fc, edgecolors="none", alpha=alpha)
         ax.add_collection3d(coll)

@@ -531,15 +531,13 @@ def _dataset(model, sc: Scenario, ts: np.ndarray, rec: np.ndarray, sig: np.ndarr
     if ev is not None:   # the intervals of the events and what is active on each (docs/model.md §12)
         import json
 
-        from .config.build import interval_reports
-
         spans = ev.intervals
         attrs["event_t0"] = np.asarray([a for a, _ in spans], float)
         attrs["event_t1"] = np.asarray([b for _, b in spans], float)
         attrs["event_labels"] = json.dumps([ev.label(k) for k in range(len(ev.events))])
         attrs["event_starts"] = np.asarray([e.span(ev.t_end)[0] for e in ev.events], float)
         attrs["event_active"] = json.dumps([row["events"] for row in ev.describe()])
-        attrs["event_assumptions"] = json.dumps([m for _, m in interval_reports(ev)])
+        attrs["event_assumptions"] = json.dumps(ev.assumptions)
     coords: dict[str, Any] = {"time": np.asarray(ts, float), "robot": robots, "axis": np.arange(1, d + 1),
                               "leader": leaders}
     if lay.n_neurons:

@@ -91,20 +91,6 @@ def build_system(sc: Any, check_graph: bool = True) -> Any:
                   FixedTimeObserver(sc.observer), ctrl, Actuator(sc.actuator), dist, s.integrator, record, events)
 
 
-def interval_reports(events: Any) -> list[tuple[tuple[float, float], str | None]]:
-    """Assumptions 1-2 on every topology interval of the events: ``[((t0, t1), None or the violation)]``."""
-    from ..errors import TopologyError
-
-    out = []
-    for (a, b), topo in zip(events.intervals, events.topologies, strict=True):
-        try:
-            topo.check()
-            out.append(((a, b), None))
-        except TopologyError as exc:
-            out.append(((a, b), str(exc)))
-    return out
-
-
 def check_intervals(sc: Any, events: Any) -> None:
     """Refuse (or, with ``simulation.allow_assumption_violations``, warn about) an interval of the events that
     loses Assumption 1 or 2."""
@@ -112,7 +98,7 @@ def check_intervals(sc: Any, events: Any) -> None:
 
     from ..errors import CftlabWarning, TopologyError
 
-    bad = [(sp, msg) for sp, msg in interval_reports(events) if msg is not None]
+    bad = [(sp, msg) for sp, msg in zip(events.intervals, events.assumptions, strict=True) if msg is not None]
     if not bad:
         return
     (a, b), msg = bad[0]

@@ -34,6 +34,7 @@ two steps.
 from __future__ import annotations
 
 import math
+from functools import cached_property
 from typing import Annotated, Any, Literal, NamedTuple
 
 import numpy as np
@@ -524,6 +525,7 @@ class EventSet:
                     self.tau[k] = e.delay
                 elif e.kind == "packet_loss":
                     self.ploss[k] = e.p
+        self._flags()
         kinds = {e.kind for e in self.events}
         self.graph = bool(kinds & {"edge_drop", "edge_add", "edge_weight", "robot_silent", "pin_drop"})
         self.actuator = "actuator" in kinds
@@ -549,6 +551,7 @@ class EventSet:
         self.sq = self.sqd = np.zeros((1, self.N))
         self.tau = self.ploss = np.zeros(1)
         self.graph = self.actuator = self.noise = self.delay = self.loss = False
+        self._flags()
         self.hist_len = 0
         self._buffers(1)
         self.set_seeds([0])
@@ -557,6 +560,27 @@ class EventSet:
     @property
     def any(self) -> bool:
         return bool(self.events)
+
+    @cached_property
+    def assumptions(self) -> list[str | None]:
+        """Assumptions 1-2 on every topology interval (:meth:`cftlab.graph.Topology.check`): None where they
+        hold, else the violation (robot and cluster named). Computed once per event set."""
+        from ..errors import TopologyError
+
+        out: list[str | None] = []
+        for topo in self.topologies:
+            try:
+                topo.check()
+                out.append(None)
+            except TopologyError as exc:
+                out.append(str(exc))
+        return out
+
+    def _flags(self) -> None:
+        """Per interval: is an actuator fault / sensor noise active (the kernel's gates)."""
+        self.act_on = (np.any(self.stuck, axis=(1, 2)) | np.any(self.eff != 1.0, axis=(1, 2))
+                       | np.any(self.bias != 0.0, axis=(1, 2)))
+        self.noise_on = np.any(self.sq > 0.0, axis=1) | np.any(self.sqd > 0.0, axis=1)
 
     def prepare(self, batch: int) -> None:
         """Fresh per-sample buffers before a run of ``batch`` samples starts (step 0)."""
@@ -594,12 +618,10 @@ class EventSet:
     def params(self, lo: int = 0, hi: int | None = None) -> EventParams:
         """The tables, with the per-sample buffers of samples lo..hi-1 (a thread's share of a batch)."""
         sl = slice(lo, hi)
-        act = (np.any(self.stuck, axis=(1, 2)) | np.any(self.eff != 1.0, axis=(1, 2))
-               | np.any(self.bias != 0.0, axis=(1, 2)))
-        noise = np.any(self.sq > 0.0, axis=1) | np.any(self.sqd > 0.0, axis=1)
         return EventParams(self.tb, self.ldata, self.bpin, self.eff, self.bias, self.stuck, self.stuck_val, self.sq,
-                           self.sqd, self.tau, self.ploss, act, noise, self.h, self.seeds[sl], self.hist[sl],
-                           self.hist0[sl], self.held[sl], self.nb[sl], self.qm[sl], self.nval[sl], self.nstep[sl])
+                           self.sqd, self.tau, self.ploss, self.act_on, self.noise_on, self.h, self.seeds[sl],
+                           self.hist[sl], self.hist0[sl], self.held[sl], self.nb[sl], self.qm[sl], self.nval[sl],
+                           self.nstep[sl])
 
     def label(self, k: int) -> str:
         """A short description of event k (user numbering), e.g. ``edge_drop 2->3 [6, 9) s``."""

@@ -315,8 +315,7 @@ def parse_urdf(path: str | Path, joints: list[str] | tuple[str, ...] | None = No
         raise RuleError("joints", f"joint {unreached[0]!r} is not connected to the root link {roots[0]!r}")
     for k in range(d):
         if mass[k] <= 0:
-            link = next(n for n, j in known.items() if n == sel[k]).__str__()
-            raise RuleError("urdf", f"the body moved by joint {link!r} (link {known[sel[k]].child!r} and the links "
+            raise RuleError("urdf", f"the body moved by joint {sel[k]!r} (link {known[sel[k]].child!r} and the links "
                             "fixed to it) has zero mass, so M(q) is singular; give it an <inertial> with mass > 0")
     com = h / mass[:, None]
     Icom = Ibar - mass[:, None, None] * (np.einsum("ki,ki->k", com, com)[:, None, None] * np.eye(3)
