@@ -18,8 +18,10 @@ from typer.testing import CliRunner
 import cftlab as cft
 from cftlab.cli import app
 from cftlab.engine.part import Config, Part
-from cftlab.engine.tableau import ADAPTIVE, stability_function
+from cftlab.engine.tableau import ADAPTIVE, TABLEAUX, stability_function, stability_limit
 from cftlab.errors import ScenarioError, SimulationDiverged, StepSizeTooSmall, StiffnessWarning
+
+from .reference.paper_loop import rkc_step
 
 SHORT = {"simulation.t_end": 0.3, "simulation.record_every": 0.01}
 
@@ -56,6 +58,56 @@ def test_embedded_pairs_satisfy_their_order_conditions(name):
     assert max(abs(x) for x in emb) < 1e-14
     assert np.allclose(t.P.sum(axis=1), t.b)          # the dense output ends at the step's solution
     assert abs(abs(stability_function(name, -t.stability_limit)[0]) - 1) < 2e-3
+
+
+@pytest.mark.parametrize("s", [2, 3, 5, 8, 13, 20])
+def test_rkc_tables_reproduce_the_recurrence_and_its_stability_interval(s):
+    """The Butcher form of rkcS against the published recurrence on a nonlinear system, its order-2 conditions,
+    and its real stability interval against the closed form beta(s) ~ 2/3 (s^2 - 1)(1 - 2 eps / 15)."""
+    t = TABLEAUX[f"rkc{s}"]
+    assert t.stages == s and t.order == 2
+    assert abs(t.b.sum() - 1) < 1e-13 and abs(t.b @ t.c - 0.5) < 1e-13
+    assert np.allclose(t.A.sum(axis=1), t.c)
+
+    def f(tt, y):  # nonlinear and time-dependent, so the stage times count
+        return np.array([-y[1] * y[0] - 30.0 * y[0] + np.cos(40 * tt), np.sin(y[0]) - 0.5 * y[1] ** 2])
+
+    x, t0, h = np.array([0.7, -0.3]), 0.3, 0.01
+    Y, ks = [], []
+    for j in range(s):
+        Y.append(x + h * sum((t.A[j, p] * ks[p] for p in range(j)), np.zeros(2)))
+        ks.append(f(t0 + t.c[j] * h, Y[-1]))
+    butcher = x + h * sum(t.b[j] * ks[j] for j in range(s))
+    np.testing.assert_allclose(butcher, rkc_step(f, t0, x, h, s), rtol=1e-12, atol=1e-14)
+    beta = stability_limit(f"rkc{s}")
+    closed = 2 / 3 * (s * s - 1) * (1 - 2 / 15 * 2 / 13)
+    assert abs(beta / closed - 1) < (0.2 if s <= 3 else 0.07), (beta, closed)
+    inside = -np.linspace(0, beta, 2001)
+    assert np.abs(stability_function(f"rkc{s}", inside)).max() <= 1 + 1e-12
+    assert abs(stability_function(f"rkc{s}", -1.02 * beta)[0]) > 1
+
+
+@pytest.mark.parametrize("s", [3, 6, 10])
+def test_rkc_is_second_order_on_a_smooth_system(s):
+    """Global error at t = 1 of the Butcher form on a smooth nonlinear oscillator: halving h divides it by 4."""
+    t = TABLEAUX[f"rkc{s}"]
+
+    def f(y):
+        return np.array([y[1], -np.sin(y[0]) - 0.1 * y[1]])
+
+    def run(h):
+        x = np.array([1.0, 0.0])
+        for _ in range(round(1 / h)):
+            ks = []
+            for j in range(s):
+                ks.append(f(x + h * sum((t.A[j, p] * ks[p] for p in range(j)), np.zeros(2))))
+            x = x + h * sum(t.b[j] * ks[j] for j in range(s))
+        return x
+
+    ref = run(1e-4)
+    errs = [float(np.abs(run(h) - ref).max()) for h in (0.04, 0.02, 0.01)]
+    rates = [math.log2(errs[k] / errs[k + 1]) for k in range(2)]
+    assert all(1.9 < r < 2.1 for r in rates), (errs, rates)
 
 
 # ------------------------------------------------------------------ the engine
@@ -112,7 +164,7 @@ def test_large_initial_errors_blow_up_rk4_but_not_the_adaptive_solver():
     dopri5 rejects the non-finite and unstable trial steps and goes on with smaller ones."""
     from cftlab.study import _initial
 
-    sc = _paper(**{"simulation.t_end": 0.05, "simulation.dt": 5e-4})
+    sc = _paper(**{"simulation.t_end": 0.05, "simulation.dt": 5e-4, "simulation.integrator": "rk4"})
     draw = _initial(sc.build(), 100.0)
     with pytest.raises(SimulationDiverged):
         cft.simulate(sc, seed=0, progress=False, initial=draw)
@@ -183,11 +235,12 @@ def test_stiff_stretches_are_detected():
 
 def test_fixed_step_beyond_the_stability_region_warns():
     """RK4 at the paper's former 5e-4 s leaves its stability region (|R(h lambda)| > 1); 2e-4 s does not."""
+    rk4 = cft.load_scenario("paper", ['simulation.integrator="rk4"'])
     with pytest.warns(StiffnessWarning, match=r"beyond the stability region of rk4 .* \|R\(h lambda\)\| = "):
-        cft.simulate("paper", seed=0, dt=5e-4, t_end=3.5, progress=False)
+        cft.simulate(rk4, seed=0, dt=5e-4, t_end=3.5, progress=False)
     with warnings.catch_warnings():
         warnings.simplefilter("error", StiffnessWarning)
-        r = cft.simulate("paper", seed=0, dt=2e-4, t_end=3.0, progress=False)
+        r = cft.simulate(rk4, seed=0, dt=2e-4, t_end=3.0, progress=False)
     assert r.ds.attrs["stability_amplification_max"] < 1.0
 
 
@@ -201,7 +254,8 @@ def test_atol_per_block_and_its_errors():
 
 
 def test_python_leaders_need_a_fixed_step():
-    with pytest.raises(ScenarioError, match=r"leaders.0.kind = 'python' is tabulated on a fixed step grid"):
+    with pytest.raises(ScenarioError,
+                       match=r"leaders.0.kind = 'python' is tabulated at the stage times of a fixed step"):
         cft.load_scenario("paper", ['leaders.0={kind = "python", target = "math:sin"}',
                                     'simulation.integrator="dopri5"'], allow_python=True)
 

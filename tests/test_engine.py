@@ -218,28 +218,32 @@ def test_scenario_variants_match_reference(variant):
 
 
 def test_trajectories_match_reference_on_seeds_0_to_9_at_the_default_step():
-    """Issue 10, item 7, re-measured at the default step (2e-4 s) on seeds 0-9, none hand-picked: the float64
-    state after 0.1 s (500 RK4 steps) of engine and reference.
+    """Issue 10, item 7, re-measured at the default integrator and step on seeds 0-9, none hand-picked: the
+    float64 state after 0.3 s of engine and reference (whose Chebyshev method is the published three-term
+    recurrence, not the package's Butcher table).
 
-    Measured (max abs. difference over q, qd, xi, Khat, varpi): at 2e-4 s, seeds 0, 2, 6 agree to < 1e-10;
-    the others differ by 1e-4 to 5e-3, because round-off grows in the stiff first 0.1 s. At 5e-4 s every
-    seed differs (2e-3 to 1e-1); at 1e-4 s, 9 of 10 agree to < 1e-10 and seed 9 differs by 4e-6. This test
-    pins those measured facts at the default (a regression check of the round-off behaviour); the
-    right-hand side itself agrees to 1e-10 at random states (test_rhs_and_signals_match_reference)."""
-    raw = _raw("hfna", **{"simulation.t_end": 0.1, "simulation.record_every": 0.1})
-    assert raw["simulation"]["dt"] == 2e-4
+    Measured (max abs. difference over q, qd, xi, Khat, varpi) with rkc10 at 5e-4 s after 0.2 s: 2.6e-9 to
+    1.1e-8 in q, 7e-8 to 3.8e-7 in qd, and 1.5e-7 in xi on every seed (the observer does not depend on the
+    seed; its round-off grows between 0.1 s and 0.2 s, where its chain has complex modes near the edge of the
+    method's strip). With the former default, RK4 at 2e-4 s, seeds 0, 2, 6 agreed to 1e-10 after 0.1 s and
+    the others differed by 1e-4 to 5e-3; at 5e-4 s RK4 differed on every seed by 2e-3 to 1e-1. What the
+    round-off does over a whole run is measured in README "Numerical trust"."""
+    T = 0.2
+    raw = _raw("hfna", **{"simulation.t_end": T, "simulation.record_every": T})
+    integ, dt = raw["simulation"]["integrator"], raw["simulation"]["dt"]
+    assert (integ, dt) == ("rkc10", 5e-4)
+    n = round(T / dt)
     ref = ReferenceLoop(raw)
     sc = cft.Scenario.from_dict(raw)
     model = sc.build()
     diffs = []
     for seed in range(10):
         st0 = ref.initial(seed)
-        _, states = ref.integrate(st0, 0.1, 2e-4)
+        _, states = ref.integrate(st0, T, dt, method=integ)
         q0, qd0 = sc.sample_initial(seed)
         np.testing.assert_array_equal(q0, st0["q"])
         X = np.ascontiguousarray(model.initial_state(q0, qd0)[None])
-        model.run(X, 0, 500, 2e-4, 500, True, "serial")
+        model.run(X, 0, n, dt, n, True, "serial")
         got = model.layout.unpack(X[0])
         diffs.append(max(float(np.abs(got[k] - states[-1][k]).max()) for k in ("q", "qd", "xi", "Khat", "varpi")))
-    assert sum(d < 1e-10 for d in diffs) >= 3, diffs
-    assert max(diffs) < 1e-2, diffs
+    assert max(diffs) < 1e-6, diffs

@@ -245,7 +245,7 @@ def test_packet_loss_keeps_the_fraction_p():
      "= 3: unknown joint (joints are 1..2)"),
     ({"kind": "edge_drop", "edge": [2, 3], "t": 9.0}, "events.0.t", "= 9.0: outside the run [0, t_end = 8]"),
     ({"kind": "edge_drop", "edge": [2, 3], "interval": [5.0, 9.0]}, "events.0.interval", "outside the run"),
-    ({"kind": "comm_delay", "delay": 1e-4, "t": 1.0}, "events.0.delay", "expected >= 2 dt = 0.0004"),
+    ({"kind": "comm_delay", "delay": 1e-4, "t": 1.0}, "events.0.delay", "expected >= 2 dt = 0.001"),
     ({"kind": "edge_drop", "edge": [2, 3], "t": 1.0, "interval": [1.0, 2.0]}, "events.0.t",
      "give exactly one of t"),
     ({"kind": "actuator", "robots": [3], "effectiveness": 1.0, "t": 1.0}, "events.0.effectiveness",

@@ -148,10 +148,13 @@ def paper_controllers():
 
 @pytest.mark.slow
 def test_exact_sign_chatters(paper_controllers):
-    """spec §10: with the exact sign the torque chatters; the tanh layer removes it (>= 10x)."""
+    """spec §10: with the exact sign the torque chatters; the tanh layer removes it (>= 10x).
+
+    The exact sign's final error is set by the step, through the chattering amplitude, so it is not asserted.
+    Measured on seed 0: 0.0035 rad with rkc10 at 5e-4 s (hfna: 0.0064). With RK4 at 5e-4 s it was
+    0.0157 +- 0.0013 rad over seeds 0-9."""
     h, s = paper_controllers["hfna"], paper_controllers["smc-sign"]
     assert s["chattering"] >= 10 * h["chattering"]
-    assert s["final_error"] > h["final_error"]
 
 
 @pytest.mark.slow

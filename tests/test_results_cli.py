@@ -25,7 +25,7 @@ def test_result_contents(short_run, paper):
         assert k in ds, k
         assert np.isfinite(ds[k].values).all(), k
     a = ds.attrs
-    assert a["seed"] == 3 and a["integrator"] == "rk4" and a["dt"] == 2e-4
+    assert a["seed"] == 3 and a["integrator"] == "rkc10" and a["dt"] == 5e-4
     assert a["cftlab_version"] == cft.__version__ and "j->i" in a["graph_convention"]
     assert a["status"] == "complete" and a["last_time"] == pytest.approx(0.3)
     # the stored scenario is the resolved one (with the t_end override)

@@ -11,8 +11,9 @@ from cftlab.errors import ScenarioError
 def test_paper_holds_every_number_of_spec_9(paper):
     assert "paper" in packaged_scenarios()
     s = paper
-    # dt: the spec's designed 5e-4 s was replaced by 2e-4 s by measurement (README "Numerical trust")
-    assert (s.simulation.t_end, s.simulation.dt, s.simulation.integrator) == (15.0, 2e-4, "rk4")
+    # integrator: the spec's RK4 at 5e-4 s was replaced by rkc10 at the same step by measurement (README
+    # "Numerical trust")
+    assert (s.simulation.t_end, s.simulation.dt, s.simulation.integrator) == (15.0, 5e-4, "rkc10")
     assert s.observer.sigma == [8, 9, 10] and s.observer.eta == [8, 9, 10]
     assert (s.observer.m1, s.observer.n1, s.observer.m2, s.observer.n2) == (2, 1, 1, 2)
     c = s.controller

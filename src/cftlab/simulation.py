@@ -223,7 +223,7 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
         n_total = model.n_records(0, n, stride, True)
     if model.leaders.has_table:
         try:
-            model.leaders.tabulate(s.t_end, s.dt / 2)
+            model.leaders.tabulate(s.t_end, s.dt, model.tableau.c)
         except RuleError as exc:
             raise ScenarioError(f"leaders.{exc.key}", exc.message) from None
     draws = [(initial or sc.sample_initial)(seed) for seed in seeds]

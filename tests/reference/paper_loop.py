@@ -120,6 +120,38 @@ def _leader(cfg: dict[str, Any]):
 
 
 # ---------------------------------------------------------------------------------------------- closed loop
+def rkc_step(f, t: float, x: np.ndarray, h: float, s: int, eps: float = 2 / 13) -> np.ndarray:
+    """One step of the s-stage Runge-Kutta-Chebyshev method in its three-term recurrence form (Sommeijer,
+    Shampine & Verwer, J. Comput. Appl. Math. 88, 1997, eqs. (2.5)-(2.9), stage times c_j of eq. (2.10)), with
+    the Chebyshev values from numpy's Chebyshev class: written from the paper, independently of the Butcher
+    table that cftlab derives. ``f(t, y)``."""
+    from numpy.polynomial import Chebyshev
+
+    w0 = 1 + eps / s**2
+    T = [Chebyshev.basis(j) for j in range(s + 1)]
+    Tv = [float(p(w0)) for p in T]
+    d1 = [float(p.deriv(1)(w0)) for p in T]
+    d2 = [float(p.deriv(2)(w0)) for p in T]
+    w1 = d1[s] / d2[s]
+    b = [0.0] * (s + 1)
+    for j in range(2, s + 1):
+        b[j] = d2[j] / d1[j] ** 2
+    b[0] = b[1] = b[2]
+    a = [1 - b[j] * Tv[j] for j in range(s + 1)]
+    c = [0.0] * (s + 1)
+    for j in range(2, s + 1):
+        c[j] = d1[s] / d2[s] * d2[j] / d1[j]
+    c[1] = c[2] / d1[2]
+    F0 = f(t, x)
+    Y = [x, x + b[1] * w1 * h * F0]
+    for j in range(2, s + 1):
+        mu, nu = 2 * b[j] * w0 / b[j - 1], -b[j] / b[j - 2]
+        mut = 2 * b[j] * w1 / b[j - 1]
+        Y.append((1 - mu - nu) * x + mu * Y[-1] + nu * Y[-2] + mut * h * f(t + c[j - 1] * h, Y[-1])
+                 - a[j - 1] * mut * h * F0)
+    return Y[-1]
+
+
 class ReferenceLoop:
     """The closed loop of eqs. (2), (6), (7) built from a raw scenario mapping (``tomllib.loads`` output)."""
 
@@ -392,6 +424,8 @@ class ReferenceLoop:
                 x = x + (h / 2) * (k1 + f(t + h, x + h * k1))
             elif method == "euler":
                 x = x + h * f(t, x)
+            elif method.startswith("rkc"):  # the recurrence form, not the package's Butcher table
+                x = rkc_step(f, t, x, h, int(method[3:]))
             else:
                 raise ValueError(f"method = {method!r}")
             if k % stride == 0:

@@ -13,7 +13,7 @@ from pydantic import Field, PrivateAttr, ValidationError, ValidationInfo, create
 
 from .. import registry
 from ..engine.part import Config
-from ..engine.tableau import ADAPTIVE, TABLEAUX
+from ..engine.tableau import ADAPTIVE, TABLEAUX, integrator_names
 from ..errors import RuleError
 from ..model.actuator import ActuatorConfig
 from ..model.disturbance import DisturbanceConfig
@@ -47,7 +47,7 @@ class SimulationCfg(Config):
     @classmethod
     def _integrator(cls, v: str) -> str:
         if v not in TABLEAUX and v not in ADAPTIVE:
-            raise ValueError(f"= {v!r}: expected one of {', '.join(repr(k) for k in (*TABLEAUX, *ADAPTIVE))}")
+            raise ValueError(f"= {v!r}: expected one of {integrator_names()}")
         return v
 
     @property
@@ -270,8 +270,9 @@ class ScenarioBase(Config):
         if s.adaptive:  # dt is not used; records at k * record_every by dense output
             py = [k for k, lc in enumerate(self.leaders) if lc.kind == "python"]  # type: ignore[attr-defined]
             if py:
-                return [(f"leaders.{py[0]}.kind", f"= 'python' is tabulated on a fixed step grid; use a fixed-step "
-                         f"integrator (rk4, heun, euler), not simulation.integrator = {s.integrator!r}")]
+                return [(f"leaders.{py[0]}.kind", f"= 'python' is tabulated at the stage times of a fixed step; "
+                         f"use a fixed-step integrator (rk4, heun, euler, rkcS), not simulation.integrator = "
+                         f"{s.integrator!r}")]
             if s.max_step is not None and s.min_step >= s.max_step:
                 return [("simulation.min_step", f"= {s.min_step}: expected < max_step = {s.max_step}")]
         for what, span in (("t_end", s.t_end), ("record_every", s.record_every)) if not s.adaptive else ():

@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 
 from ..errors import ConfigError, SimulationDiverged
 from .linalg import solve_default
-from .tableau import ADAPTIVE, TABLEAUX
+from .tableau import ADAPTIVE, TABLEAUX, integrator_names
 
 __all__ = ["ADAPTIVE_STATE", "ROBOTS_MODE_MIN", "SIGNALS", "StateLayout", "System"]
 
@@ -566,8 +566,7 @@ class System:
         if offsets.shape != (N, d):
             raise ConfigError(f"formation.offsets: expected shape ({N}, {d}), got {offsets.shape}")
         if integrator not in TABLEAUX and integrator not in ADAPTIVE:
-            raise ConfigError(f"simulation.integrator = {integrator!r}: expected one of "
-                              f"{', '.join([*TABLEAUX, *ADAPTIVE])}")
+            raise ConfigError(f"simulation.integrator = {integrator!r}: expected one of {integrator_names()}")
         self.topology, self.leaders = topology, leaders
         self.plant, self.nominal = plant, nominal
         self.offsets = offsets

@@ -1,8 +1,10 @@
 r"""Explicit Runge-Kutta tableaux (Butcher tables): fixed-step methods and embedded pairs with dense output.
 
 A step is :math:`Y_s=x+h\sum_{p<s}a_{sp}k_p`, :math:`k_s=f(t+c_sh,Y_s)`, :math:`x\leftarrow x+h\sum_sb_sk_s`;
-the generated kernel runs this loop for any table here. Stage times :math:`c_s\in\{0,\tfrac12,1\}` for all
-three (``python`` leaders are tabulated on the half-step grid for this reason).
+the generated kernel runs this loop for any table here. Fixed-step methods: ``rk4``, ``heun``, ``euler`` (stage
+times :math:`c_s\in\{0,\tfrac12,1\}`, so ``python`` leaders can be tabulated on the half-step grid) and the
+stabilised second-order ``rkcS`` with S = 2..20 stages (:func:`rkc`, docs/model.md §Integration), whose real
+stability interval grows as :math:`0.65\,S^2`.
 """
 
 from __future__ import annotations
@@ -12,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ADAPTIVE", "TABLEAUX", "EmbeddedTableau", "Tableau", "n_steps", "stability_function", "stability_limit"]
+__all__ = ["ADAPTIVE", "TABLEAUX", "EmbeddedTableau", "Tableau", "integrator_names", "n_steps", "rkc",
+           "stability_function", "stability_limit"]
 
 
 @dataclass(frozen=True)
@@ -24,21 +27,89 @@ class Tableau:
     b: NDArray[np.float64]
     c: NDArray[np.float64]
     order: int
+    stability_limit: float = float("nan")   # |h lambda| on the negative real axis (computed when nan)
 
     @property
     def stages(self) -> int:
         return len(self.b)
 
 
-def _t(name: str, A: list[list[float]], b: list[float], c: list[float], order: int) -> Tableau:
-    return Tableau(name, np.asarray(A, float), np.asarray(b, float), np.asarray(c, float), order)
+def _t(name: str, A: list[list[float]], b: list[float], c: list[float], order: int, limit: float) -> Tableau:
+    return Tableau(name, np.asarray(A, float), np.asarray(b, float), np.asarray(c, float), order, limit)
+
+
+RKC_DAMPING = 2 / 13
+RKC_STAGES = range(2, 21)
+
+
+def rkc(s: int, damping: float = RKC_DAMPING) -> Tableau:
+    r"""The s-stage Runge-Kutta-Chebyshev method of second order (RKC; Sommeijer, Shampine & Verwer,
+    *J. Comput. Appl. Math.* 88, 1997, eqs. (2.5)-(2.9)) as a Butcher table.
+
+    With :math:`w_0=1+\epsilon/s^2`, :math:`w_1=T_s'(w_0)/T_s''(w_0)` (Chebyshev polynomials :math:`T_j`),
+    :math:`b_j=T_j''(w_0)/T_j'(w_0)^2` (:math:`b_0=b_1=b_2`) and :math:`a_j=1-b_jT_j(w_0)`, the stages are
+    :math:`Y_0=x`, :math:`Y_1=Y_0+\tilde\mu_1hF_0`,
+    :math:`Y_j=(1-\mu_j-\nu_j)Y_0+\mu_jY_{j-1}+\nu_jY_{j-2}+\tilde\mu_jhF_{j-1}+\tilde\gamma_jhF_0`, and
+    :math:`x_{new}=Y_s`, where :math:`\tilde\mu_1=b_1w_1`, :math:`\mu_j=2b_jw_0/b_{j-1}`,
+    :math:`\nu_j=-b_j/b_{j-2}`, :math:`\tilde\mu_j=2b_jw_1/b_{j-1}`, :math:`\tilde\gamma_j=-a_{j-1}\tilde\mu_j`.
+    Every :math:`Y_j-Y_0` is linear in :math:`hF_0..hF_{j-1}`; its coefficients are the table's rows.
+    Its stability polynomial is :math:`a_s+b_sT_s(w_0+w_1z)`, bounded by :math:`1-\epsilon/3` in modulus on
+    :math:`[-\beta(s),0]` with :math:`\beta(s)\approx\tfrac23(s^2-1)(1-\tfrac{2}{15}\epsilon)` (damping
+    :math:`\epsilon=2/13` keeps a strip around the real axis inside the region).
+    """
+    if s < 2:
+        raise ValueError(f"rkc: s = {s}: expected at least 2 stages")
+    w0 = 1 + damping / s**2
+    T, dT, d2T = np.zeros(s + 1), np.zeros(s + 1), np.zeros(s + 1)
+    T[0], T[1], dT[1] = 1.0, w0, 1.0
+    for j in range(2, s + 1):
+        T[j] = 2 * w0 * T[j - 1] - T[j - 2]
+        dT[j] = 2 * T[j - 1] + 2 * w0 * dT[j - 1] - dT[j - 2]
+        d2T[j] = 4 * dT[j - 1] + 2 * w0 * d2T[j - 1] - d2T[j - 2]
+    w1 = dT[s] / d2T[s]
+    b = np.zeros(s + 1)
+    b[2:] = d2T[2:] / dT[2:] ** 2
+    b[0] = b[1] = b[2]
+    a = 1 - b * T
+    alpha = np.zeros((s + 1, s))     # Y_j - Y_0 = h sum_k alpha[j, k] F_k
+    alpha[1, 0] = b[1] * w1
+    for j in range(2, s + 1):
+        mut = 2 * b[j] * w1 / b[j - 1]
+        alpha[j] = (2 * b[j] * w0 / b[j - 1]) * alpha[j - 1] - (b[j] / b[j - 2]) * alpha[j - 2]
+        alpha[j, j - 1] += mut
+        alpha[j, 0] -= a[j - 1] * mut
+    A = alpha[:s].copy()
+    tab = Tableau(f"rkc{s}", A, alpha[s].copy(), A.sum(axis=1), 2)
+    return Tableau(tab.name, tab.A, tab.b, tab.c, 2, _real_limit(tab.A, tab.b, 0.8 * s * s + 2))
+
+
+def _real_limit(A: NDArray[np.float64], b: NDArray[np.float64], upto: float) -> float:
+    """Largest x with |R(-y)| <= 1 for every 0 <= y <= x (a scan at 1e-3 relative resolution)."""
+    ys = np.linspace(0.0, upto, int(upto * 1000 / max(upto, 1.0)) * 20 + 1)
+    amp = np.abs(_polynomial(A, b, -ys))
+    out = np.nonzero(amp > 1 + 1e-12)[0]
+    return float(ys[out[0] - 1]) if out.size else float(upto)
+
+
+def _polynomial(A: NDArray[np.float64], b: NDArray[np.float64], z: NDArray[np.complex128]) -> NDArray[np.complex128]:
+    """R(z) = 1 + z b^T (I - z A)^{-1} 1 for an explicit table: sum_k z^k b^T A^(k-1) 1 (A is nilpotent)."""
+    z = np.asarray(z, dtype=complex)
+    out = np.ones_like(z)
+    v = np.ones(len(b))
+    zk = np.ones_like(z)
+    for _ in range(len(b)):
+        zk = zk * z
+        out = out + zk * float(b @ v)
+        v = A @ v
+    return out
 
 
 TABLEAUX = {
     "rk4": _t("rk4", [[0, 0, 0, 0], [0.5, 0, 0, 0], [0, 0.5, 0, 0], [0, 0, 1, 0]], [1 / 6, 1 / 3, 1 / 3, 1 / 6],
-              [0, 0.5, 0.5, 1], 4),
-    "heun": _t("heun", [[0, 0], [1, 0]], [0.5, 0.5], [0, 1], 2),
-    "euler": _t("euler", [[0]], [1], [0], 1),
+              [0, 0.5, 0.5, 1], 4, 2.7853),
+    "heun": _t("heun", [[0, 0], [1, 0]], [0.5, 0.5], [0, 1], 2, 2.0),
+    "euler": _t("euler", [[0]], [1], [0], 1, 2.0),
+    **{f"rkc{s}": rkc(s) for s in RKC_STAGES},
 }
 
 
@@ -111,7 +182,13 @@ def stability_limit(name: str) -> float:
     r"""Largest :math:`|h\lambda|` on the negative real axis inside the method's stability region."""
     if name in ADAPTIVE:
         return ADAPTIVE[name].stability_limit
-    return {"rk4": 2.7853, "heun": 2.0, "euler": 2.0}[name]
+    return TABLEAUX[name].stability_limit
+
+
+def integrator_names() -> str:
+    """The accepted ``simulation.integrator`` values, for messages."""
+    return (f"'rk4', 'heun', 'euler', 'rkc{RKC_STAGES[0]}'..'rkc{RKC_STAGES[-1]}' (fixed step) or "
+            f"{', '.join(repr(k) for k in ADAPTIVE)} (error-controlled)")
 
 
 def stability_function(name: str, z: complex | NDArray[np.complex128]) -> NDArray[np.complex128]:
@@ -124,10 +201,7 @@ def stability_function(name: str, z: complex | NDArray[np.complex128]) -> NDArra
     else:
         A, b = TABLEAUX[name].A, TABLEAUX[name].b
         S = len(b)
-    zs = np.atleast_1d(np.asarray(z, dtype=complex))
-    one = np.ones(S)
-    out = np.array([1 + zz * (b @ np.linalg.solve(np.eye(S) - zz * A, one)) for zz in zs])
-    return out
+    return _polynomial(A, b, np.atleast_1d(np.asarray(z, dtype=complex)))
 
 
 def n_steps(span: float, dt: float, what: str = "t_end") -> int:

@@ -180,7 +180,7 @@ def check_events(sc: Any) -> list[tuple[str, str]]:
         sp = (t0, t1)
         if e.kind in ("sensor_noise", "comm_delay", "packet_loss") and s.adaptive:
             return [(f"events.{k}.kind", f"= {e.kind!r} is defined on the step grid of a fixed-step integrator; "
-                     f"use rk4, heun or euler, not simulation.integrator = {s.integrator!r}")]
+                     f"use a fixed-step one (rk4, heun, euler, rkcS), not simulation.integrator = {s.integrator!r}")]
         if e.kind in ("edge_drop", "edge_weight", "edge_add"):
             j, i = int(e.edge[0]), int(e.edge[1])
             if e.edge[0] != j or e.edge[1] != i:

@@ -6,8 +6,8 @@ at a time t; the kernel evaluates them at every stage time. Kinds:
 * ``circle`` (d = 2): :math:`x_0=c+R\,\mathrm{col}(\cos(\omega t+\phi),\sin(\omega t+\phi))`;
 * ``sinusoid``: :math:`x_{0,j}=o_j+A_j\sin(\omega_jt+\phi_j)` per joint;
 * ``polynomial``: :math:`x_0=\sum_kc_kt^k`;
-* ``python``: any ``module:function`` ``f(t) -> (x, v, a)``, tabulated on the integrator's stage grid
-  (every half step) before the run, since a Python function cannot run inside the compiled loop.
+* ``python``: any ``module:function`` ``f(t) -> (x, v, a)``, tabulated at the fixed-step integrator's stage
+  times :math:`(k+c_s)h` before the run, since a Python function cannot run inside the compiled loop.
 
 Each leader reports a bound on its acceleration (Assumption 3, :math:`\|a_0\|\le\delta_0`) and on its jerk
 (needed for exact convergence of the acceleration estimate, docs/model.md §6.5).
@@ -147,15 +147,29 @@ def _poly_d(coef, j, a, t, order):
 
 class TableParams(NamedTuple):
     idx: NDArray[np.int64]
-    table: NDArray[np.float64]   # (T, n, 3, d) on the grid t = j * h
+    table: NDArray[np.float64]   # (T, n, 3, d) at the times (k + c[j]) h, row k * len(c) + j
     h: float
+    c: NDArray[np.float64]       # stage offsets in [0, 1), increasing, c[0] = 0
 
 
 @law
 def table(P, t, G):
-    """Tabulated leaders (``python`` kind): the grid point nearest to t."""
-    j = int(t / P.h + 0.5)
-    j = min(max(j, 0), P.table.shape[0] - 1)
+    """Tabulated leaders (``python`` kind): the tabulated time nearest to t."""
+    u = t / P.h
+    k = int(math.floor(u + 1e-9))  # noqa: RUF046 (an int in numba and in Python alike)
+    f = u - k
+    m = P.c.shape[0]
+    jb = 0
+    best = abs(f)
+    for j in range(1, m):
+        dd = abs(f - P.c[j])
+        if dd < best:
+            best = dd
+            jb = j
+    if abs(1.0 - f) < best:  # nearer to the next step's start
+        k += 1
+        jb = 0
+    j = min(max(k * m + jb, 0), P.table.shape[0] - 1)
     for q in range(P.idx.shape[0]):
         k = P.idx[q]
         for r in range(3):
@@ -326,6 +340,7 @@ class LeaderSet:
         self.kind_classes = [LEADERS[k] for k in groups]
         self._table_h: float | None = None
         self._table_T = 0.0
+        self._table_c = np.zeros(1)
 
     def __len__(self) -> int:
         return self.K
@@ -334,11 +349,16 @@ class LeaderSet:
     def has_table(self) -> bool:
         return "python" in self.groups
 
-    def tabulate(self, t_end: float, h: float) -> None:
-        """Evaluate the ``python`` leaders on the grid ``j h``, j = 0..t_end/h (before a run)."""
+    def tabulate(self, t_end: float, h: float, stages: Sequence[float] | None = None) -> None:
+        """Evaluate the ``python`` leaders at the times ``(k + c) h``, k = 0..t_end/h, for every stage offset
+        c in [0, 1) of ``stages`` (a fixed-step method's c; default: the last ones, else 0), before a run."""
         if not self.has_table:
             return
-        ts = h * np.arange(round(t_end / h) + 1)
+        if stages is not None:
+            cs = sorted({round(float(c) % 1.0, 15) for c in stages} | {0.0})
+            self._table_c = np.asarray([c for c in cs if c < 1.0], dtype=float)
+        c = self._table_c
+        ts = (h * (np.arange(round(t_end / h) + 1)[:, None] + c[None, :])).reshape(-1)
         idx = self.groups["python"]
         tab = np.empty((len(ts), len(idx), 3, self.dim))
         for q, k in enumerate(idx):
@@ -373,7 +393,7 @@ class LeaderSet:
             if kind == "python":
                 if self._table_h is None:
                     raise ConfigError("leaders: the python leaders were not tabulated (LeaderSet.tabulate)")
-                out.append(TableParams(ix, self._table, float(self._table_h)))
+                out.append(TableParams(ix, self._table, float(self._table_h), self._table_c))
             else:
                 out.append(cls.params(ix, [self.configs[k] for k in idx], self.dim))
         return tuple(out)
