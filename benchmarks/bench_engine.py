@@ -9,7 +9,7 @@ and every target of the issue next to the measured value with "met" / "not met".
 Cases (full mode; ``--short`` uses much shorter horizons and smaller batches):
 
 1. ``paper``      the paper scenario at the paper's step (N = 10, 15 s, RK4, h = 5e-4; the packaged default is
-                  2e-4 since issue 10): ``cft.simulate`` after a warm-up call in the
+                  rkc10 at 5e-4 since issue 10, 2.5x the evaluations): ``cft.simulate`` after a warm-up call in the
                   same process, and ``System.run`` alone over all 30000 steps;
 2. ``numpy``      ``tests/reference/paper_loop.py`` (``ReferenceLoop``, RK4) on the paper scenario for 0.5 s;
 3. ``gen-N``      generated networks ``generate(K, 10)`` for N = 100, 1000, 10000 (2000 / 1000 / 200 steps);
@@ -19,7 +19,7 @@ Cases (full mode; ``--short`` uses much shorter horizons and smaller batches):
 6. ``batch2-loaded``  the same with the other core busy (a ``while True: pass`` subprocess, killed after);
 7. ``compile``    the first ``cft.simulate("paper", t_end=0.01)`` of a process with an empty
                   ``CFTLAB_CACHE_DIR`` (cold compile), then a second process with the same directory (cache hit);
-8. ``cli``        ``cftlab run paper --out TMP --no-progress --dt 5e-4`` warm (after one run that fills the cache) and
+8. ``cli``        ``cftlab run paper --out TMP --no-progress --dt 5e-4`` (RK4) warm, after a run filling the cache, and
                   ``python -X importtime -c "import cftlab.cli"``.
 
 Timed quantities are repeated (full: 3 times, short: once; ``--repeat`` overrides); the tables quote the
@@ -104,9 +104,9 @@ def _row(label: str, walls: list[float], n: int | None = None, batch: int | None
 def _paper(t_end: float):
     import cftlab as cft
 
-    # issue 8's targets are at the paper's step h = 5e-4 (the packaged default is now 2e-4, README "Numerical
+    # issue 8's targets are RK4 at the paper's step h = 5e-4 (the packaged default is now rkc10, README "Numerical
     # trust"); the stability check is off so that its Arnoldi iterations are not timed
-    return cft.load_scenario("paper", {"simulation.t_end": t_end, "simulation.dt": 5e-4,
+    return cft.load_scenario("paper", {"simulation.t_end": t_end, "simulation.dt": 5e-4, "simulation.integrator": "rk4",
                                        "simulation.stability_check": False})
 
 
@@ -301,7 +301,8 @@ def _import_total_s(stderr: str) -> tuple[float, float]:
 
 
 def case_cli(cfg: dict, repeat: int) -> dict:
-    cmd = [*_cftlab_exe(), "run", "paper", "--no-progress", "--dt", "5e-4", "--set", "simulation.stability_check=false"]
+    cmd = [*_cftlab_exe(), "run", "paper", "--no-progress", "--dt", "5e-4", "--set", "simulation.stability_check=false",
+           "--set", 'simulation.integrator="rk4"']
     if cfg["cli_t_end"] is not None:
         cmd += ["--t-end", str(cfg["cli_t_end"])]
     walls = []

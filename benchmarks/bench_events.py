@@ -36,7 +36,7 @@ def _system(events: list[dict] | None):
     raw = sc.to_dict()
     if events is not None:
         raw["events"] = events
-    raw["simulation"].update({"dt": 5e-4, "t_end": 15.0, "stability_check": False})
+    raw["simulation"].update({"dt": 5e-4, "t_end": 15.0, "stability_check": False, "integrator": "rk4"})
     sc = cft.Scenario.from_dict(raw)
     model = sc.build()
     if model.events is not None:

@@ -219,16 +219,16 @@ def test_scenario_variants_match_reference(variant):
 
 def test_trajectories_match_reference_on_seeds_0_to_9_at_the_default_step():
     """Issue 10, item 7, re-measured at the default integrator and step on seeds 0-9, none hand-picked: the
-    float64 state after 0.3 s of engine and reference (whose Chebyshev method is the published three-term
+    float64 state after 0.1 s of engine and reference (whose Chebyshev method is the published three-term
     recurrence, not the package's Butcher table).
 
-    Measured (max abs. difference over q, qd, xi, Khat, varpi) with rkc10 at 5e-4 s after 0.2 s: 2.6e-9 to
-    1.1e-8 in q, 7e-8 to 3.8e-7 in qd, and 1.5e-7 in xi on every seed (the observer does not depend on the
-    seed; its round-off grows between 0.1 s and 0.2 s, where its chain has complex modes near the edge of the
-    method's strip). With the former default, RK4 at 2e-4 s, seeds 0, 2, 6 agreed to 1e-10 after 0.1 s and
-    the others differed by 1e-4 to 5e-3; at 5e-4 s RK4 differed on every seed by 2e-3 to 1e-1. What the
-    round-off does over a whole run is measured in README "Numerical trust"."""
-    T = 0.2
+    Measured (max abs. difference over q, qd, xi, Khat, varpi) with rkc10 at 5e-4 s after 0.1 s: < 5e-12 on
+    every seed (q <= 5.8e-13, qd <= 4.4e-12). After 0.2 s the observer differs by 1.5e-7 on every seed (it does
+    not depend on the seed; its round-off grows between 0.1 s and 0.2 s) and qd by up to 3.8e-7. With the
+    former default, RK4 at 2e-4 s, seeds 0, 2, 6 agreed to 1e-10 after 0.1 s and the others differed by 1e-4
+    to 5e-3; at 5e-4 s RK4 differed on every seed by 2e-3 to 1e-1. What the round-off does over a whole run
+    is measured in README "Numerical trust"."""
+    T = 0.1
     raw = _raw("hfna", **{"simulation.t_end": T, "simulation.record_every": T})
     integ, dt = raw["simulation"]["integrator"], raw["simulation"]["dt"]
     assert (integ, dt) == ("rkc10", 5e-4)
@@ -246,4 +246,4 @@ def test_trajectories_match_reference_on_seeds_0_to_9_at_the_default_step():
         model.run(X, 0, n, dt, n, True, "serial")
         got = model.layout.unpack(X[0])
         diffs.append(max(float(np.abs(got[k] - states[-1][k]).max()) for k in ("q", "qd", "xi", "Khat", "varpi")))
-    assert max(diffs) < 1e-6, diffs
+    assert max(diffs) < 1e-10, diffs

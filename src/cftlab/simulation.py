@@ -353,8 +353,20 @@ class _StabilityCheck:
                           f"t = {t:.3g} s: the closed loop has the mode lambda ~ {lam[j].real:.3g}"
                           f"{lam[j].imag:+.3g}i 1/s, and |R(h lambda)| = {amp[j]:.3f} > 1 (h lambda = "
                           f"{z.real:.2f}{z.imag:+.2f}i); round-off can grow there. Use dt <= "
-                          f"{0.9 * self.limit / abs(lam[j]):.2g} s or an adaptive integrator "
-                          '(simulation.integrator = "bs3" or "dopri5")', StiffnessWarning, stacklevel=4)
+                          f"{0.9 * self.limit / abs(lam[j]):.2g} s, {self._chebyshev(z)}or an adaptive "
+                          'integrator (simulation.integrator = "bs3" or "dopri5")', StiffnessWarning, stacklevel=4)
+
+    @staticmethod
+    def _chebyshev(z: complex) -> str:
+        """For a nearly real mode, the fewest-stage rkcS whose real interval covers |h lambda| by 10 %."""
+        from .engine.tableau import RKC_STAGES, stability_limit
+
+        if abs(z.imag) > 0.1 * abs(z.real):
+            return ""
+        for S in RKC_STAGES:
+            if stability_limit(f"rkc{S}") >= 1.1 * abs(z):
+                return f'integrator = "rkc{S}" at this step (a nearly real mode; docs/model.md §Integration), '
+        return ""
 
 
 def record_times(t_end: float, record_every: float) -> np.ndarray:
