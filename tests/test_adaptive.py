@@ -236,7 +236,8 @@ def test_stiff_stretches_are_detected():
 def test_fixed_step_beyond_the_stability_region_warns():
     """RK4 at the paper's former 5e-4 s leaves its stability region (|R(h lambda)| > 1); 2e-4 s does not."""
     rk4 = cft.load_scenario("paper", ['simulation.integrator="rk4"'])
-    with pytest.warns(StiffnessWarning, match=r"beyond the stability region of rk4 .* \|R\(h lambda\)\| = "):
+    with pytest.warns(StiffnessWarning, match=r"beyond the stability region of rk4 .* \|R\(h lambda\)\| = .*"
+                                              r'integrator = "rkc\d+" at this step'):
         cft.simulate(rk4, seed=0, dt=5e-4, t_end=3.5, progress=False)
     with warnings.catch_warnings():
         warnings.simplefilter("error", StiffnessWarning)

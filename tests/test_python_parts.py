@@ -14,14 +14,31 @@ PY_LEADER = ['leaders.0={kind = "python", target = "tests.leader_fn:circle0"}', 
 
 
 def test_python_leader_reproduces_the_circle():
-    """The first circle leader as a Python function, tabulated on the half-step grid: the same trajectory."""
+    """The first circle leader as a Python function, tabulated at the stage times of the default rkc10 (ten
+    stage offsets per step): the same trajectory as the compiled circle.
+
+    Measured: the recorded leader is identical, q identical over the first 0.1 s and within 2.4e-7 (float32
+    records) over 0.3 s."""
     ref = cft.simulate(cft.load_scenario("paper", ["simulation.t_end=0.3"]), seed=0, progress=False)
     py = cft.simulate(cft.load_scenario("paper", PY_LEADER, allow_python=True), seed=0, progress=False)
+    assert ref.ds.attrs["integrator"] == "rkc10"
     np.testing.assert_allclose(py.ds["x0"].values, ref.ds["x0"].values, atol=1e-7)  # float32 records
-    # leader values agree to round-off; at h = 5e-4 the reaching phase amplifies round-off (docs/model.md,
-    # "Integration"), so the trajectories agree to 1e-6 over the first 0.1 s and to 1e-3 over 0.3 s
     np.testing.assert_allclose(py.ds["q"].values[:11], ref.ds["q"].values[:11], atol=1e-6)
-    np.testing.assert_allclose(py.ds["q"].values, ref.ds["q"].values, atol=1e-3)
+    np.testing.assert_allclose(py.ds["q"].values, ref.ds["q"].values, atol=1e-5)
+
+
+def test_python_leader_with_rk4_uses_the_half_step_grid():
+    """With RK4 the stage offsets are 0 and 1/2: the table is the half-step grid, and the run matches the
+    compiled leader (round-off grows in RK4's reaching phase at 5e-4 s, so over 0.1 s only)."""
+    over = ["simulation.t_end=0.1", 'simulation.integrator="rk4"']
+    ref = cft.simulate(cft.load_scenario("paper", over), seed=0, progress=False)
+    sc = cft.load_scenario("paper", [*over, PY_LEADER[0]], allow_python=True)
+    model = sc.build()
+    model.leaders.tabulate(0.1, 5e-4, model.tableau.c)
+    (table,) = [p for p in model.leaders.params() if hasattr(p, "c")]
+    assert table.c.tolist() == [0.0, 0.5]
+    py = cft.simulate(sc, seed=0, progress=False)
+    np.testing.assert_allclose(py.ds["q"].values, ref.ds["q"].values, atol=1e-6)
 
 
 def test_python_code_needs_an_opt_in():
