@@ -9,7 +9,9 @@ stability interval grows as :math:`0.65\,S^2`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,7 +29,7 @@ class Tableau:
     b: NDArray[np.float64]
     c: NDArray[np.float64]
     order: int
-    stability_limit: float = float("nan")   # |h lambda| on the negative real axis (computed when nan)
+    stability_limit: float = float("nan")   # |h lambda| on the negative real axis (nan: computed on demand)
 
     @property
     def stages(self) -> int:
@@ -53,9 +55,10 @@ def rkc(s: int, damping: float = RKC_DAMPING) -> Tableau:
     :math:`x_{new}=Y_s`, where :math:`\tilde\mu_1=b_1w_1`, :math:`\mu_j=2b_jw_0/b_{j-1}`,
     :math:`\nu_j=-b_j/b_{j-2}`, :math:`\tilde\mu_j=2b_jw_1/b_{j-1}`, :math:`\tilde\gamma_j=-a_{j-1}\tilde\mu_j`.
     Every :math:`Y_j-Y_0` is linear in :math:`hF_0..hF_{j-1}`; its coefficients are the table's rows.
-    Its stability polynomial is :math:`a_s+b_sT_s(w_0+w_1z)`, bounded by :math:`1-\epsilon/3` in modulus on
-    :math:`[-\beta(s),0]` with :math:`\beta(s)\approx\tfrac23(s^2-1)(1-\tfrac{2}{15}\epsilon)` (damping
-    :math:`\epsilon=2/13` keeps a strip around the real axis inside the region).
+    Its stability polynomial is :math:`a_s+b_sT_s(w_0+w_1z)`: at most 1 in modulus on :math:`[-\beta(s),0]`
+    with :math:`\beta(s)\approx\tfrac23(s^2-1)(1-\tfrac{2}{15}\epsilon)`, and about :math:`1-\epsilon/3` at
+    its local maxima away from 0, which keeps a thin strip around the real axis inside the region (damping
+    :math:`\epsilon=2/13`). :func:`stability_limit` computes :math:`\beta(s)` from the table (when first asked).
     """
     if s < 2:
         raise ValueError(f"rkc: s = {s}: expected at least 2 stages")
@@ -79,16 +82,24 @@ def rkc(s: int, damping: float = RKC_DAMPING) -> Tableau:
         alpha[j, j - 1] += mut
         alpha[j, 0] -= a[j - 1] * mut
     A = alpha[:s].copy()
-    tab = Tableau(f"rkc{s}", A, alpha[s].copy(), A.sum(axis=1), 2)
-    return Tableau(tab.name, tab.A, tab.b, tab.c, 2, _real_limit(tab.A, tab.b, 0.8 * s * s + 2))
+    return Tableau(f"rkc{s}", A, alpha[s].copy(), A.sum(axis=1), 2)
 
 
 def _real_limit(A: NDArray[np.float64], b: NDArray[np.float64], upto: float) -> float:
-    """Largest x with |R(-y)| <= 1 for every 0 <= y <= x (a scan at 1e-3 relative resolution)."""
-    ys = np.linspace(0.0, upto, int(upto * 1000 / max(upto, 1.0)) * 20 + 1)
-    amp = np.abs(_polynomial(A, b, -ys))
-    out = np.nonzero(amp > 1 + 1e-12)[0]
-    return float(ys[out[0] - 1]) if out.size else float(upto)
+    """Largest x <= ``upto`` with |R(-y)| <= 1 for every 0 <= y <= x: the first exit of a scan of 2000
+    intervals, refined by bisection to 1e-9 relative."""
+    ys = np.linspace(0.0, upto, 2001)
+    out = np.nonzero(np.abs(_polynomial(A, b, -ys)) > 1 + 1e-12)[0]
+    if not out.size:
+        return float(upto)
+    lo, hi = float(ys[out[0] - 1]), float(ys[out[0]])
+    while hi - lo > 1e-9 * hi:
+        mid = 0.5 * (lo + hi)
+        if abs(_polynomial(A, b, np.array([-mid]))[0]) > 1 + 1e-12:
+            hi = mid
+        else:
+            lo = mid
+    return lo
 
 
 def _polynomial(A: NDArray[np.float64], b: NDArray[np.float64], z: NDArray[np.complex128]) -> NDArray[np.complex128]:
@@ -182,7 +193,16 @@ def stability_limit(name: str) -> float:
     r"""Largest :math:`|h\lambda|` on the negative real axis inside the method's stability region."""
     if name in ADAPTIVE:
         return ADAPTIVE[name].stability_limit
-    return TABLEAUX[name].stability_limit
+    t = TABLEAUX[name]
+    if math.isnan(t.stability_limit):
+        return _computed_limit(name)
+    return t.stability_limit
+
+
+@cache
+def _computed_limit(name: str) -> float:
+    t = TABLEAUX[name]
+    return _real_limit(t.A, t.b, 0.8 * t.stages**2 + 2)
 
 
 def integrator_names() -> str:
@@ -206,8 +226,6 @@ def stability_function(name: str, z: complex | NDArray[np.complex128]) -> NDArra
 
 def n_steps(span: float, dt: float, what: str = "t_end") -> int:
     """Number of steps of size ``dt`` in ``span``; raises ``ValueError`` unless ``span`` is a multiple of ``dt``."""
-    import math
-
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt = {dt}: expected a positive step")
     if not (math.isfinite(span) and span >= 0):
