@@ -29,15 +29,14 @@ class Tableau:
     b: NDArray[np.float64]
     c: NDArray[np.float64]
     order: int
-    stability_limit: float = float("nan")   # |h lambda| on the negative real axis (nan: computed on demand)
 
     @property
     def stages(self) -> int:
         return len(self.b)
 
 
-def _t(name: str, A: list[list[float]], b: list[float], c: list[float], order: int, limit: float) -> Tableau:
-    return Tableau(name, np.asarray(A, float), np.asarray(b, float), np.asarray(c, float), order, limit)
+def _t(name: str, A: list[list[float]], b: list[float], c: list[float], order: int) -> Tableau:
+    return Tableau(name, np.asarray(A, float), np.asarray(b, float), np.asarray(c, float), order)
 
 
 RKC_DAMPING = 2 / 13
@@ -117,9 +116,9 @@ def _polynomial(A: NDArray[np.float64], b: NDArray[np.float64], z: NDArray[np.co
 
 TABLEAUX = {
     "rk4": _t("rk4", [[0, 0, 0, 0], [0.5, 0, 0, 0], [0, 0.5, 0, 0], [0, 0, 1, 0]], [1 / 6, 1 / 3, 1 / 3, 1 / 6],
-              [0, 0.5, 0.5, 1], 4, 2.7853),
-    "heun": _t("heun", [[0, 0], [1, 0]], [0.5, 0.5], [0, 1], 2, 2.0),
-    "euler": _t("euler", [[0]], [1], [0], 1, 2.0),
+              [0, 0.5, 0.5, 1], 4),
+    "heun": _t("heun", [[0, 0], [1, 0]], [0.5, 0.5], [0, 1], 2),
+    "euler": _t("euler", [[0]], [1], [0], 1),
     **{f"rkc{s}": rkc(s) for s in RKC_STAGES},
 }
 
@@ -193,21 +192,20 @@ def stability_limit(name: str) -> float:
     r"""Largest :math:`|h\lambda|` on the negative real axis inside the method's stability region."""
     if name in ADAPTIVE:
         return ADAPTIVE[name].stability_limit
-    t = TABLEAUX[name]
-    if math.isnan(t.stability_limit):
-        return _computed_limit(name)
-    return t.stability_limit
+    return _fixed_limit(name)
 
 
 @cache
-def _computed_limit(name: str) -> float:
+def _fixed_limit(name: str) -> float:
+    """A fixed-step table's limit, from its stability polynomial (computed once, on first use)."""
     t = TABLEAUX[name]
     return _real_limit(t.A, t.b, 0.8 * t.stages**2 + 2)
 
 
 def integrator_names() -> str:
     """The accepted ``simulation.integrator`` values, for messages."""
-    return (f"'rk4', 'heun', 'euler', 'rkc{RKC_STAGES[0]}'..'rkc{RKC_STAGES[-1]}' (fixed step) or "
+    plain = ", ".join(repr(k) for k in TABLEAUX if not k.startswith("rkc"))
+    return (f"{plain}, 'rkc{RKC_STAGES[0]}'..'rkc{RKC_STAGES[-1]}' (fixed step) or "
             f"{', '.join(repr(k) for k in ADAPTIVE)} (error-controlled)")
 
 
