@@ -249,8 +249,8 @@ while r < rlim and r < nrt:
         Y = Yb
         DY = KS[st]
         wsig = False
-        eval_one(ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K,
-                 PL, PD, PO, PC, PA, PT, PN, PE)
+        eval_robots(0, N, ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl,
+                    off, K, PL, PD, PO, PC, PA, PT, PN, PE)
     ST[b, 11] += S
     acc = 0.0
     for j in range(n):
@@ -354,8 +354,8 @@ ts = t
 Y = x
 DY = KS[0]
 wsig = False
-eval_one(ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K,
-         PL, PD, PO, PC, PA, PT, PN, PE)
+eval_robots(0, N, ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl,
+            off, K, PL, PD, PO, PC, PA, PT, PN, PE)
 ST[b, 11] += 1
 """
 
@@ -364,8 +364,8 @@ _RECORD_AT = """\
 ts = RT[r]
 DY = DZ
 wsig = True
-eval_one(ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K,
-         PL, PD, PO, PC, PA, PT, PN, PE)
+eval_robots(0, N, ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl,
+            off, K, PL, PD, PO, PC, PA, PT, PN, PE)
 r_ = r
 r = r - rbase
 @RECORD@
