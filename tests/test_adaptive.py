@@ -245,6 +245,30 @@ def test_fixed_step_beyond_the_stability_region_warns():
     assert r.ds.attrs["stability_amplification_max"] < 1.0
 
 
+@pytest.mark.parametrize(("seed", "steps"), [(0, 300), (11, 22), (3, 1000)])
+def test_dominant_eigenvalues_are_those_of_the_dense_difference_jacobian(seed, steps):
+    """The stability check reads the spectrum from the observer block and the N local blocks only. That is
+    exact because the Jacobian is block lower-triangular: here against the eigenvalues of the whole
+    310 x 310 difference Jacobian, column by column, at the stiff moments of three seeds."""
+    from cftlab.engine.assemble import _fd_step
+
+    sc = cft.load_scenario("paper")
+    m = sc.build()
+    q0, qd0 = sc.sample_initial(seed)[:2]
+    X = np.ascontiguousarray(m.initial_state(q0, qd0)[None])
+    h = sc.simulation.dt
+    m.run(X, 0, steps, h, steps, False)
+    x, t = X[0], steps * h
+    f0 = m.rhs(t, x)
+    eps = _fd_step(x, f0, h)
+    J = ((m.rhs(t, x[None] + eps * np.eye(x.size)) - f0[None]) / eps).T
+    dense = np.linalg.eigvals(J)
+    dense = dense[np.argsort(-np.abs(dense))][:6]
+    block = m.dominant_eigenvalues(t, x, h=h, k=6)
+    np.testing.assert_allclose(block, dense, rtol=1e-9)
+    assert abs(dense[0]) > 1e3       # a stiff moment: the boundary layer's mode
+
+
 def test_atol_per_block_and_its_errors():
     sc = _paper(**{"simulation.integrator": "bs3", "simulation.atol": {"q": 1e-9, "xi": 1e-7}})
     r = cft.simulate(sc, seed=0, progress=False)

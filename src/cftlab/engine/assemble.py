@@ -861,35 +861,72 @@ class System:
     def dominant_eigenvalues(self, t: float, x: Arr, h: float | None = None, k: int = 4) -> NDArray[np.complex128]:
         """The ``k`` eigenvalues of largest modulus of the Jacobian of :meth:`rhs` at ``(t, x)`` (one sample).
 
-        Arnoldi iteration (``scipy.sparse.linalg.eigs``) on finite-difference products, the difference taken
-        over one step's increment as in :meth:`spectral_radius`; falls back to the power-iteration modulus
-        (as a real negative eigenvalue) when Arnoldi does not converge.
-        """
-        from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, LinearOperator, eigs
+        The closed loop's Jacobian is block lower-triangular (docs/model.md §5-§6): the observer states ξ of all
+        robots do not depend on any robot's joint or controller state, and robot i's local layer (q_i, q̇_i and
+        its controller state) depends only on its own states and ξ_i. Its spectrum is therefore the observer
+        block's together with every robot's local block:
 
+        * the local blocks exactly, from 2d + n_c batched finite differences (component c of every robot at
+          once: no robot's local layer sees another's), then the eigenvalues of all N blocks;
+        * the observer block densely when it has at most 240 entries, else by Arnoldi iteration
+          (``scipy.sparse.linalg.eigs``) restricted to the ξ entries, falling back to power iteration.
+
+        The differences are taken over one step's increment as in :meth:`spectral_radius`. The cost is
+        O(N) evaluations of the network, not the O(N)-dimensional Arnoldi process on the whole state that
+        made the check cost 7x the run at N = 1,000.
+        """
         x = np.asarray(x, dtype=float).reshape(-1)
-        n = x.size
+        lay = self.layout
+        N, d, nc = lay.n_robots, lay.dof, lay.nc
         f0 = self.rhs(t, x)
         eps = _fd_step(x, f0, h)
+        # local blocks: the robot-major index of each robot's local entries, shape (N, 2d + nc)
+        idx = np.concatenate([lay.oq + np.arange(N * d).reshape(N, d), lay.oqd + np.arange(N * d).reshape(N, d),
+                              lay.oc + np.arange(N * nc).reshape(N, nc)], axis=1)
+        m = idx.shape[1]
+        delta = eps                         # on every entry: the columns of the dense difference Jacobian
+        X = np.repeat(x[None], m, axis=0)
+        X[np.arange(m)[:, None], idx.T] += delta
+        F = self.rhs(t, X)
+        Jl = np.transpose((F[:, idx] - f0[idx][None]) / delta, (1, 2, 0))   # (robot, row, column)
+        # a non-finite derivative is the divergence report's business (at the step), not this estimate's
+        lam = [np.linalg.eigvals(Jl[np.isfinite(Jl).all(axis=(1, 2))]).reshape(-1)]
+        # observer block
+        ox = np.arange(lay.oxi, lay.oc)
+        no = ox.size
+        if no <= 240:
+            Xo = np.repeat(x[None], no, axis=0)
+            Xo[np.arange(no), ox] += eps
+            Jo = ((self.rhs(t, Xo)[:, ox] - f0[ox][None]) / eps).T
+            if np.isfinite(Jo).all():
+                lam.append(np.linalg.eigvals(Jo))
+        else:
+            lam.append(self._observer_arnoldi(t, x, f0, eps, ox, k, h))
+        out = np.concatenate(lam)
+        return out[np.argsort(-np.abs(out))][:k]
+
+    def _observer_arnoldi(self, t: float, x: Arr, f0: Arr, eps: float, ox: Arr, k: int, h: float | None
+                          ) -> NDArray[np.complex128]:
+        """Largest-modulus eigenvalues of the observer block (ξ entries ``ox``) by Arnoldi iteration."""
+        from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, LinearOperator, eigs
+
+        no = ox.size
 
         def mv(v: Arr) -> Arr:
             v = np.asarray(v, dtype=float).reshape(-1)
             nv = float(np.linalg.norm(v))
             if nv == 0.0:
-                return np.zeros(n)
-            return (self.rhs(t, x + (eps / nv) * v) - f0) * (nv / eps)
+                return np.zeros(no)
+            y = x.copy()
+            y[ox] += (eps / nv) * v
+            return (self.rhs(t, y)[ox] - f0[ox]) * (nv / eps)
 
-        if n <= k + 2:
-            J = np.column_stack([mv(e) for e in np.eye(n)])
-            lam = np.linalg.eigvals(J)
-            return lam[np.argsort(-np.abs(lam))][:k]
-        op = LinearOperator((n, n), matvec=mv, dtype=float)
+        op = LinearOperator((no, no), matvec=mv, dtype=float)
         try:
-            lam = eigs(op, k=k, which="LM", tol=1e-3, maxiter=60, v0=np.random.default_rng(0).normal(size=n),
-                       return_eigenvectors=False)
-        except (ArpackNoConvergence, ArpackError):
+            return eigs(op, k=k, which="LM", tol=1e-3, maxiter=30, v0=np.random.default_rng(0).normal(size=no),
+                        return_eigenvectors=False)
+        except (ArpackNoConvergence, ArpackError):   # the whole loop's fastest modulus bounds the block's
             return np.array([-self.spectral_radius(t, x, h=h)], dtype=complex)
-        return lam[np.argsort(-np.abs(lam))]
 
     def adaptive_state(self, B: int, h0: float | Arr) -> Arr:
         """Initial per-sample integration state of :meth:`run_adaptive` (columns :data:`ADAPTIVE_STATE`)."""
