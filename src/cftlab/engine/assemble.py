@@ -249,7 +249,7 @@ while r < rlim and r < nrt:
         Y = Yb
         DY = KS[st]
         wsig = False
-        eval_robots(0, N, ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl,
+        eval_robots(0, N, ts, Y, DY, SG, wsig, G, dist, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl,
                     off, K, PL, PD, PO, PC, PA, PT, PN, PE)
     ST[b, 11] += S
     acc = 0.0
@@ -354,7 +354,7 @@ ts = t
 Y = x
 DY = KS[0]
 wsig = False
-eval_robots(0, N, ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl,
+eval_robots(0, N, ts, Y, DY, SG, wsig, G, dist, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl,
             off, K, PL, PD, PO, PC, PA, PT, PN, PE)
 ST[b, 11] += 1
 """
@@ -364,7 +364,7 @@ _RECORD_AT = """\
 ts = RT[r]
 DY = DZ
 wsig = True
-eval_robots(0, N, ts, Y, DY, SG, wsig, G, dist, SCR, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl,
+eval_robots(0, N, ts, Y, DY, SG, wsig, G, dist, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl,
             off, K, PL, PD, PO, PC, PA, PT, PN, PE)
 r_ = r
 r = r - rbase
@@ -390,14 +390,12 @@ if b == 0:
                 RLEAD[r, kq, rr, k] = G[kq, rr, k]
 """
 
-_SCRATCH_NAMES = ("q", "qd", "qn", "qdn", "xh", "vh", "ah", "e", "ed", "M0", "C0", "M", "C", "hn", "ht", "tau1",
-                  "tau2", "s", "nn", "psi", "rh", "qdd", "cst", "dcs", "work")
-_SCRATCH = ("q = np.empty(D); qd = np.empty(D); qn = np.empty(D); qdn = np.empty(D); xh = np.empty(D); "
-            "vh = np.empty(D); ah = np.empty(D); "
-            "e = np.empty(D); ed = np.empty(D); M0 = np.empty((D, D)); C0 = np.empty((D, D)); "
-            "M = np.empty((D, D)); C = np.empty((D, D)); hn = np.empty(D); ht = np.empty(D); tau1 = np.empty(D); "
-            "tau2 = np.empty(D); s = np.empty(D); nn = np.empty(D); psi = np.empty(D); rh = np.empty(D); "
-            "qdd = np.empty(D); cst = np.empty(@NC1@); dcs = np.empty(@NC1@); work = np.empty(@NW1@)")
+# Per-robot scratch of every loop, on the stack (engine/stack.py): D-vectors, D x D matrices, the controller's
+# state, derivative and work arrays
+_SCRATCH = "\n".join([*(f"{v} = stack_array(D, 0)" for v in ("q", "qd", "qn", "qdn", "xh", "vh", "ah", "e", "ed", "hn",
+                                                              "ht", "tau1", "tau2", "s", "nn", "psi", "rh", "qdd")),
+                      *(f"{v} = stack_array(D, D)" for v in ("M0", "C0", "M", "C")),
+                      "cst = stack_array(@NC1@, 0)", "dcs = stack_array(@NC1@, 0)", "work = stack_array(@NW1@, 0)"])
 
 
 def _expand(text: str, name: str, body: str) -> str:
@@ -662,9 +660,7 @@ class System:
                                                _FIRST_STAGE))
         src = _expand(src, "ROBOT", robot)
         src = _expand(src, "RECORD", record)
-        src = _expand(src, "SCRATCH", _SCRATCH.replace("; ", "\n"))
-        src = src.replace("@SCRATCH_TUPLE@", "(" + ", ".join(_SCRATCH_NAMES) + ")")
-        src = _expand(src, "SCRATCH_UNPACK", ", ".join(_SCRATCH_NAMES) + " = SCR")
+        src = _expand(src, "SCRATCH", _SCRATCH)
         proj = self.has_projection
         src = _expand(src, "PROJECT_ADAPTIVE", "if ctrl_project(PC, i, x, oc + i * NC):\n    moved = True" if proj
                       else "pass")
