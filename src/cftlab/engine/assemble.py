@@ -166,12 +166,7 @@ for kk in range(k0, k1):
     for st in range(S):
         ts = t0 + Cc[st] * h
         if st > 0:
-            for j in range(n):
-                v = x[j]
-                for p in range(st):
-                    if hA[st, p] != 0.0:
-                        v += hA[st, p] * KS[p, j]
-                Yb[j] = v
+            combine_range(0, n, x, KS, Yb, st, hA)
         Y = x if st == 0 else Yb
         leaders_at(PL, ts, G)
         dist_law(PD, ts, dist)
@@ -182,13 +177,7 @@ for kk in range(k0, k1):
         if wsig:
             r = kk // stride - r0
             @RECORD@
-    bad = 0.0
-    for j in range(n):
-        v = x[j]
-        for p in range(S):
-            v += hB[p] * KS[p, j]
-        x[j] = v
-        bad += v * 0.0
+    bad = update_range(0, n, x, KS, hB)
     if bad != 0.0 or not math.isfinite(bad):
         FAIL[b] = kk + 1
         break
@@ -236,12 +225,14 @@ while r < rlim and r < nrt:
         break
     for st in range(1, S + 1):
         for j in range(n):
-            v = x[j]
-            for p in range(st):
-                a = TA[st, p]
-                if a != 0.0:
-                    v += h * a * KS[p, j]
-            Yb[j] = v
+            Yb[j] = x[j]
+        for p in range(st):
+            a = TA[st, p]
+            if a != 0.0:
+                ha = h * a
+                Kp = KS[p]
+                for j in range(n):
+                    Yb[j] += ha * Kp[j]
         if st == istf:
             for j in range(n):
                 Ys[j] = Yb[j]
