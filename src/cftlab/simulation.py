@@ -28,8 +28,10 @@ __all__ = ["n_steps", "record_times", "simulate", "simulate_batch", "simulate_ba
 
 LEADER_KEYS = ("x0", "v0", "a0")
 EARLY_CHECKS_UNTIL, EARLY_CHECK_EVERY = 0.5, 0.05   # s: the stability check runs every 0.05 s in the first 0.5 s
-STABILITY_CHECK_MAX = 50_000   # state size above which the fixed-step stability check is skipped (its Arnoldi
-                               # iteration costs hundreds of full evaluations per check)
+STABILITY_CHECK_MAX = 50_000   # state size above which the fixed-step stability check is skipped (per check:
+                               # 2d + n_c + 1 batched evaluations for the robots' local blocks, the observer
+                               # block's Arnoldi iteration and N small eigenproblems; at N = 1,000 still about
+                               # half of a 1,000-step run)
 
 
 def _warm_io() -> None:
@@ -314,8 +316,9 @@ class _StabilityCheck:
     """Warns once when a fixed step is beyond the method's stability region at a checked state.
 
     The dominant eigenvalues λ of the closed loop's Jacobian come from
-    :meth:`cftlab.engine.assemble.System.dominant_eigenvalues` (Arnoldi over finite differences of one
-    step's size). The step is beyond the limit when ``|R(h λ)| > 1`` for the method's stability function R.
+    :meth:`cftlab.engine.assemble.System.dominant_eigenvalues` (the observer block and every robot's local
+    block of the difference Jacobian, differences of one step's size). The step is beyond the limit when
+    ``|R(h λ)| > 1`` for the method's stability function R.
     The check runs after every chunk of records (tens of evaluations of one sample; chunks are 0.05 s long in
     the first 0.5 s, where the stiff transient is), not at t = 0: there
     x̂ = 0 exactly, and the observer's non-Lipschitz sig(Φ)^(1/2) makes a Jacobian meaningless."""
