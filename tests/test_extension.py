@@ -92,3 +92,47 @@ def test_unknown_plugin_is_a_named_error(tmp_path):
     from cftlab.errors import ScenarioError
     with pytest.raises(ScenarioError, match=r"^plugins\.0 = 'no_such_module_xyz': cannot import"):
         cft.load_scenario("paper", ['plugins=["no_such_module_xyz"]'], allow_python=True)
+
+
+@cft.law
+def allocating_law(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
+    tmp = np.zeros(q.shape[0])   # not allowed: the kernel loops run without numba's reference counting
+    for k in range(q.shape[0]):
+        tmp[k] = -P.kp * e[k]
+        dc[k] = 0.0
+        s[k] = e[k]
+        nn[k] = 0.0
+        tau1[k] = tmp[k]
+        tau2[k] = 0.0
+
+
+class AllocatingController(PIDController):
+    laws: ClassVar[dict[str, Any]] = {"control": allocating_law}
+
+
+cft.register_controller("test-allocating", AllocatingController, table="pid")
+
+
+def test_a_law_that_allocates_is_a_one_line_error(tmp_path):
+    """The kernel loops run without numba's reference counting, so a law must not allocate: the compile
+    error names the law's file, line and source, through the API (ConfigError) and the CLI (exit 2, one
+    line, nothing written)."""
+    import pytest
+
+    from cftlab.cli import app
+    from cftlab.errors import ConfigError
+
+    sc = cft.load_scenario("paper", ["controller.kind=test-allocating", "simulation.t_end=0.01"])
+    pattern = (r"the closed loop's kernel does not compile at tests/test_extension\.py:\d+ "
+               r"\(tmp = np\.zeros\(q\.shape\[0\]\)\): No implementation of function .*zeros.*must not allocate arrays")
+    with pytest.raises(ConfigError, match=pattern):
+        cft.simulate(sc, seed=0, progress=False)
+    path = tmp_path / "alloc.toml"
+    text = cft.load_scenario("paper").to_toml()
+    path.write_text(text.replace("plugins = []", 'plugins = ["tests.test_extension"]')
+                    .replace('kind = "hfna"', 'kind = "test-allocating"'))
+    r = CliRunner().invoke(app, ["run", str(path), "--t-end", "0.01", "--out", str(tmp_path / "out"),
+                                 "--no-progress"])
+    assert r.exit_code == 2, r.output
+    assert "Traceback" not in r.output and "does not compile at" in r.output
+    assert not (tmp_path / "out").exists()

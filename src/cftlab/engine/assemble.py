@@ -20,6 +20,7 @@ on disk by :mod:`cftlab.engine.codegen`.
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from dataclasses import dataclass
@@ -397,6 +398,38 @@ def _expand(text: str, name: str, body: str) -> str:
     return re.sub(rf"^([ \t]*)@{name}@[ \t]*$", sub, text, flags=re.M)
 
 
+def _compile_message(exc: Exception) -> str:
+    """One line from a numba error raised while a kernel compiles: the first user source line it names (not
+    numba's, not the generated kernel's) and numba's first specific complaint."""
+    text = str(exc)
+    lines = text.splitlines()
+    what = next((ln.strip() for ln in lines if ln.strip() and not ln.strip().startswith("Failed in")), "").rstrip(":")
+    where = ""
+    for j, ln in enumerate(lines):
+        m = re.match(r'\s*File "([^"]+)", line (\d+):', ln)
+        if m and "numba" not in m.group(1) and "kernels" not in m.group(1):
+            src = next((lines[k].strip() for k in range(j + 2, min(j + 5, len(lines)))
+                        if lines[k].strip() and not lines[k].strip().startswith("^")), "")
+            where = f" at {m.group(1)}:{m.group(2)} ({src.split('  #')[0].strip()})"
+            break
+    return (f"the closed loop's kernel does not compile{where}: {what}. A law must be numba-compilable and must not "
+            "allocate arrays: it writes into the arrays it is given (docs/design.md)")
+
+
+def _compiles(method: Any) -> Any:
+    """A numba error while the kernel compiles (a law numba cannot type, or one that allocates: the loops run
+    without reference counting) becomes a one-line ConfigError."""
+    @functools.wraps(method)
+    def wrapper(self: Any, *args: Any, **kwargs: Any) -> Any:
+        from numba.core.errors import NumbaError
+
+        try:
+            return method(self, *args, **kwargs)
+        except NumbaError as exc:
+            raise ConfigError(_compile_message(exc)) from None
+    return wrapper
+
+
 @dataclass(frozen=True)
 class Block:
     """A named per-robot state block of the controller, its offset in the robot's controller state and
@@ -698,6 +731,7 @@ class System:
             raise ValueError(f"{what}: x must have shape (n,) or (B, n) with n = {self.layout.size} (layout of "
                              f"{self.n_robots} robots, d = {self.dof}), got {np.shape(X)}")
 
+    @_compiles
     def _eval(self, t: float, x: Arr, want: bool) -> tuple[Arr, Arr]:
         X = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=float)))
         self._check_state(X, "System.rhs")
@@ -756,6 +790,7 @@ class System:
             return "serial"
         return "robots" if self.n_robots >= ROBOTS_MODE_MIN else "serial"
 
+    @_compiles
     def run(self, X: Arr, k0: int, k1: int, h: float, stride: int, final: bool, mode: str | None = None
             ) -> tuple[NDArray[np.float32], NDArray[np.float32], Arr, NDArray[np.int64]]:
         """Advance ``X`` (B, n) in place from step ``k0`` to ``k1`` of size ``h``.
@@ -941,6 +976,7 @@ class System:
         # a non-finite second evaluation (a violent start) gives no estimate: start small, the controller adapts
         return np.where(np.isfinite(h) & (h > 0), h, np.minimum(h0 * 1e-3, 1e-6))
 
+    @_compiles
     def run_adaptive(self, X: Arr, ST: Arr, RT: Arr, rbase: int, rlim: int, tstop: float, rtol: float, ATOL: Arr,
                      hmax: float, hmin: float, mode: str | None = None
                      ) -> tuple[NDArray[np.float32], NDArray[np.float32], Arr, Arr]:
