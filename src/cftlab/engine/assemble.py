@@ -889,7 +889,8 @@ class System:
         block's together with every robot's local block:
 
         * the local blocks exactly, from 2d + n_c batched finite differences (component c of every robot at
-          once: no robot's local layer sees another's), then the eigenvalues of all N blocks;
+          once: no robot's local layer sees another's), then the eigenvalues of the blocks in decreasing
+          order of their infinity norm until that bound falls below the k-th largest modulus found;
         * the observer block densely when it has at most 240 entries, else by Arnoldi iteration
           (``scipy.sparse.linalg.eigs``) restricted to the ξ entries, falling back to power iteration.
 
@@ -902,6 +903,18 @@ class System:
         N, d, nc = lay.n_robots, lay.dof, lay.nc
         f0 = self.rhs(t, x)
         eps = _fd_step(x, f0, h)
+        # observer block
+        ox = np.arange(lay.oxi, lay.oc)
+        no = ox.size
+        lam = [np.zeros(0, dtype=complex)]
+        if no <= 240:
+            Xo = np.repeat(x[None], no, axis=0)
+            Xo[np.arange(no), ox] += eps
+            Jo = ((self.rhs(t, Xo)[:, ox] - f0[ox][None]) / eps).T
+            if np.isfinite(Jo).all():   # a non-finite derivative is the divergence report's business
+                lam.append(np.linalg.eigvals(Jo))
+        else:
+            lam.append(self._observer_arnoldi(t, x, f0, eps, ox, k, h))
         # local blocks: the robot-major index of each robot's local entries, shape (N, 2d + nc)
         idx = np.concatenate([lay.oq + np.arange(N * d).reshape(N, d), lay.oqd + np.arange(N * d).reshape(N, d),
                               lay.oc + np.arange(N * nc).reshape(N, nc)], axis=1)
@@ -911,19 +924,16 @@ class System:
         X[np.arange(m)[:, None], idx.T] += delta
         F = self.rhs(t, X)
         Jl = np.transpose((F[:, idx] - f0[idx][None]) / delta, (1, 2, 0))   # (robot, row, column)
-        # a non-finite derivative is the divergence report's business (at the step), not this estimate's
-        lam = [np.linalg.eigvals(Jl[np.isfinite(Jl).all(axis=(1, 2))]).reshape(-1)]
-        # observer block
-        ox = np.arange(lay.oxi, lay.oc)
-        no = ox.size
-        if no <= 240:
-            Xo = np.repeat(x[None], no, axis=0)
-            Xo[np.arange(no), ox] += eps
-            Jo = ((self.rhs(t, Xo)[:, ox] - f0[ox][None]) / eps).T
-            if np.isfinite(Jo).all():
-                lam.append(np.linalg.eigvals(Jo))
-        else:
-            lam.append(self._observer_arnoldi(t, x, f0, eps, ox, k, h))
+        Jl = Jl[np.isfinite(Jl).all(axis=(1, 2))]
+        # blocks in decreasing order of their infinity norm, a bound on their spectral radius: stop when the
+        # next bound is below the k-th largest modulus found (exact; most blocks of a large network are skipped)
+        bound = np.abs(Jl).sum(axis=2).max(axis=1) if len(Jl) else np.zeros(0)
+        order = np.argsort(-bound)
+        for lo in range(0, len(order), 32):
+            found = np.sort(np.abs(np.concatenate(lam)))[::-1]
+            if len(found) >= k and bound[order[lo]] < found[k - 1]:
+                break
+            lam.append(np.linalg.eigvals(Jl[order[lo:lo + 32]]).reshape(-1))
         out = np.concatenate(lam)
         return out[np.argsort(-np.abs(out))][:k]
 
