@@ -30,8 +30,8 @@ LEADER_KEYS = ("x0", "v0", "a0")
 EARLY_CHECKS_UNTIL, EARLY_CHECK_EVERY = 0.5, 0.05   # s: the stability check runs every 0.05 s in the first 0.5 s
 STABILITY_CHECK_MAX = 50_000   # state size above which the fixed-step stability check is skipped (per check:
                                # 2d + n_c + 1 batched evaluations for the robots' local blocks, the observer
-                               # block's Arnoldi iteration and N small eigenproblems; at N = 1,000 still about
-                               # half of a 1,000-step run)
+                               # block's Arnoldi iteration and the local blocks' eigenproblems; at N = 1,000 about
+                               # 40 % of a 1,000-step run)
 
 
 def _warm_io() -> None:

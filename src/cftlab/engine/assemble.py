@@ -225,15 +225,9 @@ while r < rlim and r < nrt:
         FAIL[b] = t
         break
     for st in range(1, S + 1):
-        for j in range(n):
-            Yb[j] = x[j]
         for p in range(st):
-            a = TA[st, p]
-            if a != 0.0:
-                ha = h * a
-                Kp = KS[p]
-                for j in range(n):
-                    Yb[j] += ha * Kp[j]
+            hTA[st, p] = h * TA[st, p]
+        combine_range(0, n, x, KS, Yb, st, hTA)
         if st == istf:
             for j in range(n):
                 Ys[j] = Yb[j]
