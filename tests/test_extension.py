@@ -136,3 +136,27 @@ def test_a_law_that_allocates_is_a_one_line_error(tmp_path):
     assert r.exit_code == 2, r.output
     assert "Traceback" not in r.output and "does not compile at" in r.output
     assert not (tmp_path / "out").exists()
+
+
+def test_a_separately_compiled_law_may_allocate_even_when_a_loop_compiles_it_first():
+    """``@law(inline=False)`` compiles with numba's reference counting on (engine/part.py), although the kernel
+    loops that call it run without it and numba compiles a callee with its caller's unset flags: before, a URDF
+    kernel compiled from a fresh checkout and an empty cache failed on the tree algorithms' np.empty."""
+    import numba as nb
+
+    from cftlab.engine.part import law
+
+    def twice(x):
+        w = np.empty(x.shape[0])   # work array, as the URDF laws allocate
+        for k in range(x.shape[0]):
+            w[k] = 2.0 * x[k]
+        return w.sum()
+
+    sep = law(twice, inline=False)
+
+    @nb.njit(_nrt=False)
+    def loop(x):   # the first compile of `sep` happens here, inside an NRT-free function
+        return sep(x) + 1.0
+
+    assert loop(np.arange(4.0)) == 13.0
+    assert sep.targetoptions["_nrt"] is True

@@ -32,13 +32,17 @@ def law(fn: Callable[..., Any] | None = None, *, inline: bool = True) -> Any:
     ``error_model="numpy"``: a division by zero gives inf/nan (caught by the divergence check) instead
     of raising inside compiled code. ``@law(inline=False)`` keeps a long law (a URDF arm's tree algorithms)
     a separate compiled function, cached on disk, that the kernel calls: inlining it at every call site
-    multiplies compile time, while a call costs little next to the law's own work.
+    multiplies compile time, while a call costs little next to the law's own work. Such a law runs with numba's
+    reference counting on, so, unlike an inlined law, it may allocate its own work arrays.
     """
     if fn is None:
         return lambda f: law(f, inline=inline)
     if inline:
         return nb.njit(inline="always", nogil=True, error_model="numpy")(fn)
-    return nb.njit(nogil=True, error_model="numpy", cache=True)(fn)
+    # _nrt=True explicitly: numba compiles a callee with its caller's flags where the callee leaves one unset, and
+    # the kernel loops run with _nrt=False; without it, a law compiled first from a loop (a fresh cache, e.g. a new
+    # checkout) could not allocate its work arrays (the URDF arms' np.empty) and the kernel would not compile
+    return nb.njit(nogil=True, error_model="numpy", cache=True, _nrt=True)(fn)
 
 
 class Config(BaseModel):
