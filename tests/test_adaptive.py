@@ -18,7 +18,7 @@ from typer.testing import CliRunner
 import cftlab as cft
 from cftlab.cli import app
 from cftlab.engine.part import Config, Part
-from cftlab.engine.tableau import ADAPTIVE, TABLEAUX, stability_function, stability_limit
+from cftlab.engine.tableau import ADAPTIVE, TABLEAUX, fixed_tableau, stability_function, stability_limit
 from cftlab.errors import ScenarioError, SimulationDiverged, StepSizeTooSmall, StiffnessWarning
 
 from .reference.paper_loop import rkc_step
@@ -85,6 +85,50 @@ def test_rkc_tables_reproduce_the_recurrence_and_its_stability_interval(s):
     inside = -np.linspace(0, beta, 2001)
     assert np.abs(stability_function(f"rkc{s}", inside)).max() <= 1 + 1e-12
     assert abs(stability_function(f"rkc{s}", -1.02 * beta)[0]) > 1
+
+
+@pytest.mark.parametrize("s, eps", [(5, 1.0), (6, 4.0), (8, 4.0), (12, 10.0)])
+def test_damped_rkc_reproduces_the_recurrence_and_widens_its_strip(s, eps):
+    """``simulation.damping`` = eps: the Butcher table of rkc(s, eps) against the published recurrence with the same
+    eps, its order-2 conditions, |R| <= 1 on its own real interval, and more damping -> a shorter real interval but
+    |R| further below 1 just off the real axis (the strip that holds nearly real modes)."""
+    t = fixed_tableau(f"rkc{s}", eps)
+    assert t.stages == s and abs(t.b.sum() - 1) < 1e-13 and abs(t.b @ t.c - 0.5) < 1e-13
+
+    def f(tt, y):
+        return np.array([-y[1] * y[0] - 30.0 * y[0] + np.cos(40 * tt), np.sin(y[0]) - 0.5 * y[1] ** 2])
+
+    x, t0, h = np.array([0.7, -0.3]), 0.3, 0.01
+    ks = []
+    for j in range(s):
+        ks.append(f(t0 + t.c[j] * h, x + h * sum((t.A[j, p] * ks[p] for p in range(j)), np.zeros(2))))
+    np.testing.assert_allclose(x + h * sum(t.b[j] * ks[j] for j in range(s)), rkc_step(f, t0, x, h, s, eps),
+                               rtol=1e-12, atol=1e-14)
+    beta, beta0 = stability_limit(f"rkc{s}", eps), stability_limit(f"rkc{s}")
+    assert beta < beta0
+    inside = -np.linspace(0, beta, 2001)
+    assert np.abs(stability_function(f"rkc{s}", inside, eps)).max() <= 1 + 1e-12
+    # on the segment [-0.9 beta, -0.1 beta] shifted by 2 % of beta off the axis
+    z = -np.linspace(0.1, 0.9, 801) * beta + 0.02j * beta
+    assert np.abs(stability_function(f"rkc{s}", z, eps)).max() < np.abs(stability_function(f"rkc{s}", z)).max()
+
+
+def test_damping_reaches_the_kernel_and_the_result():
+    """The scenario key reaches System (its table is rkc(s, eps)), the result's attributes record it, and it is
+    refused for a method that is not RKC (one line naming the key)."""
+    sc = _paper(**{"simulation.integrator": "rkc6", "simulation.damping": 4.0, "simulation.t_end": 0.02})
+    model = sc.build()
+    np.testing.assert_array_equal(model.tableau.A, fixed_tableau("rkc6", 4.0).A)
+    assert not np.array_equal(model.tableau.A, TABLEAUX["rkc6"].A)
+    r = cft.simulate(sc, progress=False)
+    assert r.ds.attrs["rkc_damping"] == 4.0 and r.ds.attrs["integrator"] == "rkc6"
+    assert cft.simulate(_paper(**{"simulation.integrator": "rkc6", "simulation.t_end": 0.02}),
+                        progress=False).ds.attrs["rkc_damping"] == pytest.approx(2 / 13)
+    with pytest.raises(cft.errors.ScenarioError, match=r"^simulation\.damping = 4: applies to the rkc integrators "
+                       r"only, not integrator = 'rk4'"):
+        _paper(**{"simulation.integrator": "rk4", "simulation.damping": 4.0})
+    with pytest.raises(cft.errors.ScenarioError, match=r"^simulation\.damping = -1"):
+        _paper(**{"simulation.integrator": "rkc6", "simulation.damping": -1.0})
 
 
 @pytest.mark.parametrize("s", [3, 6, 10])

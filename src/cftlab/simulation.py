@@ -19,6 +19,7 @@ import numpy as np
 
 from .config import Scenario, load_scenario
 from .engine.assemble import SIGNALS
+from .engine.tableau import RKC_DAMPING
 from .engine.tableau import n_steps as _n_steps
 from .errors import ConfigError, RuleError, ScenarioError
 from .graph import GRAPH_CONVENTION
@@ -327,7 +328,7 @@ class _StabilityCheck:
         from .engine.tableau import stability_limit
 
         self.model, self.s = model, s
-        self.limit = stability_limit(s.integrator)
+        self.limit = stability_limit(s.integrator, s.damping)
         self.worst: tuple[float, float, float] | None = None   # (max |R(h lambda)|, t, h|lambda|)
         self.warned = False
 
@@ -344,7 +345,7 @@ class _StabilityCheck:
         lam = lam[lam.real < 0]   # a growing mode grows in the exact solution too: not a step-size question
         if not lam.size:
             return
-        amp = np.abs(stability_function(self.s.integrator, h * lam))
+        amp = np.abs(stability_function(self.s.integrator, h * lam, self.s.damping))
         j = int(np.argmax(amp))
         worst = (float(amp[j]), t, float(abs(h * lam[j])))
         if self.worst is None or worst[0] > self.worst[0]:
@@ -534,6 +535,8 @@ def _dataset(model, sc: Scenario, ts: np.ndarray, rec: np.ndarray, sig: np.ndarr
         "format": FORMAT, "title": f"cftlab run of scenario {sc.name!r}",
         "scenario_name": sc.name, "scenario_source": sc.source, "scenario_toml": toml_text,
         "seed": int(seed), "integrator": s.integrator, "dt": float(s.dt),
+        **({"rkc_damping": float(RKC_DAMPING if s.damping is None else s.damping)} if s.integrator.startswith("rkc")
+           else {}),
         "record_every": float(s.record_every), "t_end": float(s.t_end), "last_time": float(ts[-1]),
         "status": "complete", "backend": "numba", "robot_model": sc.robots.model, "dof": int(d),
         "controller": sc.controller.kind, "record_precision": "float32",

@@ -88,7 +88,8 @@ def build_system(sc: Any, check_graph: bool = True) -> Any:
         if check_graph:
             check_intervals(sc, events)
     return System(topo, leaders, plant, nominal, np.asarray(sc.formation.offsets, float),
-                  FixedTimeObserver(sc.observer), ctrl, Actuator(sc.actuator), dist, s.integrator, record, events)
+                  FixedTimeObserver(sc.observer), ctrl, Actuator(sc.actuator), dist, s.integrator, record, events,
+                  damping=s.damping)
 
 
 def check_intervals(sc: Any, events: Any) -> None:

@@ -32,6 +32,7 @@ class SimulationCfg(Config):
     t_end: PosFloat = 15.0
     dt: PosFloat = 5e-4
     integrator: str = "rk4"
+    damping: PosFloat | None = None        # RKC's damping epsilon (rkcS only; default 2/13, docs/model.md §Integration)
     record_every: PosFloat = 0.01
     seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
     backend: str = "auto"
@@ -49,6 +50,13 @@ class SimulationCfg(Config):
         if v not in TABLEAUX and v not in ADAPTIVE:
             raise ValueError(f"= {v!r}: expected one of {integrator_names()}")
         return v
+
+    @model_validator(mode="after")
+    def _damping_is_rkc(self) -> SimulationCfg:
+        if self.damping is not None and not self.integrator.startswith("rkc"):
+            raise RuleError("damping", f"= {self.damping:g}: applies to the rkc integrators only, not integrator = "
+                            f"{self.integrator!r}")
+        return self
 
     @property
     def adaptive(self) -> bool:

@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 
 from ..errors import ConfigError, SimulationDiverged
 from .linalg import solve_default
-from .tableau import ADAPTIVE, TABLEAUX, integrator_names
+from .tableau import ADAPTIVE, TABLEAUX, fixed_tableau, integrator_names
 
 __all__ = ["ADAPTIVE_STATE", "ROBOTS_MODE_MIN", "SIGNALS", "StateLayout", "System"]
 
@@ -560,14 +560,16 @@ class System:
         Formation offsets ``r_i``.
     observer, controller, actuator, disturbance : parts
     integrator : str
-        A key of :data:`cftlab.engine.tableau.TABLEAUX`.
+        A key of :data:`cftlab.engine.tableau.TABLEAUX` or :data:`cftlab.engine.tableau.ADAPTIVE`.
+    damping : float, optional
+        RKC's damping epsilon for an ``rkcS`` integrator (default 2/13).
     record : dict, optional
         ``{block: "full" | "norm"}`` for the controller blocks (default: ``Khat`` as its Frobenius norm).
     """
 
     def __init__(self, topology: Any, leaders: Any, plant: Any, nominal: Any, offsets: Arr, observer: Any,
                  controller: Any, actuator: Any, disturbance: Any, integrator: str = "rk4",
-                 record: dict[str, str] | None = None, events: Any = None) -> None:
+                 record: dict[str, str] | None = None, events: Any = None, damping: float | None = None) -> None:
         N = topology.n
         self.events = events if events is not None and events.any else None
         self._no_events: Any = None
@@ -589,7 +591,11 @@ class System:
         self.observer, self.controller = observer, controller
         self.actuator, self.disturbance = actuator, disturbance
         self.adaptive = integrator in ADAPTIVE
-        self.tableau: Any = ADAPTIVE[integrator] if self.adaptive else TABLEAUX[integrator]
+        if damping is not None and not integrator.startswith("rkc"):
+            raise ConfigError(f"simulation.damping = {damping:g}: applies to the rkc integrators only, not "
+                              f"integrator = {integrator!r}")
+        self.damping = damping
+        self.tableau: Any = ADAPTIVE[integrator] if self.adaptive else fixed_tableau(integrator, damping)
         rec = {"Khat": "norm"} if record is None else record
         self.layout = StateLayout(N, d, tuple(getattr(controller, "blocks", ())), rec)
         L = topology.laplacian_sparse().tocsr()

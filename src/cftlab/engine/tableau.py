@@ -16,8 +16,8 @@ from functools import cache
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ADAPTIVE", "TABLEAUX", "EmbeddedTableau", "Tableau", "integrator_names", "n_steps", "rkc",
-           "stability_function", "stability_limit"]
+__all__ = ["ADAPTIVE", "TABLEAUX", "EmbeddedTableau", "Tableau", "fixed_tableau", "integrator_names", "n_steps",
+           "rkc", "stability_function", "stability_limit"]
 
 
 @dataclass(frozen=True)
@@ -188,17 +188,32 @@ def _bs3() -> EmbeddedTableau:
 ADAPTIVE = {"dopri5": _dopri5(), "bs3": _bs3()}
 
 
-def stability_limit(name: str) -> float:
-    r"""Largest :math:`|h\lambda|` on the negative real axis inside the method's stability region."""
-    if name in ADAPTIVE:
-        return ADAPTIVE[name].stability_limit
-    return _fixed_limit(name)
+def fixed_tableau(name: str, damping: float | None = None) -> Tableau:
+    r"""The fixed-step table ``name``; for ``rkcS`` with ``damping`` given, RKC with that damping
+    :math:`\epsilon` (``simulation.damping``; None: the default 2/13)."""
+    if damping is None or damping == RKC_DAMPING:
+        return TABLEAUX[name]
+    if not name.startswith("rkc"):
+        raise ValueError(f"damping applies to the rkc integrators only, not {name!r}")
+    return _damped(int(name[3:]), float(damping))
 
 
 @cache
-def _fixed_limit(name: str) -> float:
+def _damped(s: int, damping: float) -> Tableau:
+    return rkc(s, damping)
+
+
+def stability_limit(name: str, damping: float | None = None) -> float:
+    r"""Largest :math:`|h\lambda|` on the negative real axis inside the method's stability region."""
+    if name in ADAPTIVE:
+        return ADAPTIVE[name].stability_limit
+    return _fixed_limit(name, None if damping is None else float(damping))
+
+
+@cache
+def _fixed_limit(name: str, damping: float | None) -> float:
     """A fixed-step table's limit, from its stability polynomial (computed once, on first use)."""
-    t = TABLEAUX[name]
+    t = fixed_tableau(name, damping)
     return _real_limit(t.A, t.b, 0.8 * t.stages**2 + 2)
 
 
@@ -209,7 +224,8 @@ def integrator_names() -> str:
             f"{', '.join(repr(k) for k in ADAPTIVE)} (error-controlled)")
 
 
-def stability_function(name: str, z: complex | NDArray[np.complex128]) -> NDArray[np.complex128]:
+def stability_function(name: str, z: complex | NDArray[np.complex128], damping: float | None = None
+                       ) -> NDArray[np.complex128]:
     r""":math:`R(z)=1+z\,b^{\mathsf T}(I-zA)^{-1}\mathbf 1` of a method: a step of size h is stable for the mode
     :math:`\lambda` when :math:`|R(h\lambda)|\le1`."""
     if name in ADAPTIVE:
@@ -217,8 +233,8 @@ def stability_function(name: str, z: complex | NDArray[np.complex128]) -> NDArra
         S = t.stages
         A, b = t.A[:S, :S], t.b[:S]
     else:
-        A, b = TABLEAUX[name].A, TABLEAUX[name].b
-        S = len(b)
+        t = fixed_tableau(name, damping)
+        A, b = t.A, t.b
     return _polynomial(A, b, np.atleast_1d(np.asarray(z, dtype=complex)))
 
 
