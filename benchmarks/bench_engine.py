@@ -301,18 +301,24 @@ def _import_total_s(stderr: str) -> tuple[float, float]:
 
 
 def case_cli(cfg: dict, repeat: int) -> dict:
-    cmd = [*_cftlab_exe(), "run", "paper", "--no-progress", "--dt", "5e-4", "--set", "simulation.stability_check=false",
+    """The whole command, warm: as packaged (rkc10 with its stability check: the issue's target is this
+    command) and with the RK4 at 5e-4 s that the other targets use, alternating."""
+    default = [*_cftlab_exe(), "run", "paper", "--no-progress"]
+    rk4 = [*default, "--dt", "5e-4", "--set", "simulation.stability_check=false",
            "--set", 'simulation.integrator="rk4"']
+    cmds = [default, rk4]
     if cfg["cli_t_end"] is not None:
-        cmd += ["--t-end", str(cfg["cli_t_end"])]
-    walls = []
+        cmds = [[*c, "--t-end", str(cfg["cli_t_end"])] for c in cmds]
+    walls: list[list[float]] = [[], []]
     with tempfile.TemporaryDirectory(prefix="cftlab-cli-") as tmp:
-        subprocess.run([*cmd, "--out", f"{tmp}/fill"], check=True, capture_output=True)   # fill the cache
+        for c in cmds:
+            subprocess.run([*c, "--out", f"{tmp}/fill", "--force"], check=True, capture_output=True)   # fill the cache
         listing = _cache_listing()
         for j in range(repeat):
-            t0 = time.perf_counter()
-            subprocess.run([*cmd, "--out", f"{tmp}/run{j}"], check=True, capture_output=True)
-            walls.append(time.perf_counter() - t0)
+            for k, c in enumerate(cmds):
+                t0 = time.perf_counter()
+                subprocess.run([*c, "--out", f"{tmp}/run{k}-{j}"], check=True, capture_output=True)
+                walls[k].append(time.perf_counter() - t0)
         recompiled = _cache_listing() - listing
     imp, imp_cft, imp_proc = [], [], []
     for _ in range(repeat):
@@ -323,8 +329,9 @@ def case_cli(cfg: dict, repeat: int) -> dict:
         a, b = _import_total_s(out.stderr)
         imp.append(a)
         imp_cft.append(b)
-    label = "cftlab run paper --no-progress (warm)" + (f" --t-end {cfg['cli_t_end']:g}" if cfg["cli_t_end"] else "")
-    rows = [_row(label, walls),
+    tail = f" --t-end {cfg['cli_t_end']:g}" if cfg["cli_t_end"] else ""
+    rows = [_row("cftlab run paper --no-progress (warm; rkc10, stability check)" + tail, walls[0]),
+            _row("  the same with RK4 at 5e-4 s, no stability check" + tail, walls[1]),
             _row("import cftlab.cli: -X importtime total", imp),
             _row("  of which cftlab.cli (top level, cumulative)", imp_cft),
             _row("  python -X importtime -c ... process", imp_proc)]
@@ -378,7 +385,7 @@ def targets(cases: dict, short: bool) -> list[dict]:
     p_sim, p_run = cases["paper"]["rows"]
     g = cases["gen-10000"]["rows"][0]
     b = cases["batch"]
-    cli = cases["cli"]["rows"][0]
+    cli, cli_rk4 = cases["cli"]["rows"][:2]
     cold = cases["compile"]["rows"][0]
     T = TARGETS
     out = [
@@ -393,7 +400,8 @@ def targets(cases: dict, short: bool) -> list[dict]:
          b["rows"][0]["robot_steps_per_s_median"], b["rows"][0]["robot_steps_per_s"],
          f"{_fmt_rate(b['rows'][0]['robot_steps_per_s'])} / {_fmt_rate(b['rows'][0]['robot_steps_per_s_median'])}"),
         ("`cftlab run paper` <= 2 s warm", "<=", T["cli_s"], cli["median_s"], cli["min_s"],
-         f"{cli['min_s']:.2f} / {cli['median_s']:.2f} s"),
+         f"{cli['min_s']:.2f} / {cli['median_s']:.2f} s (with RK4 at 5e-4: {cli_rk4['min_s']:.2f} / "
+         f"{cli_rk4['median_s']:.2f} s)"),
         ("batch memory <= 4 MB per paper sample", "<=", T["batch_mb_per_sample"], b["mb_per_sample"],
          b["mb_per_sample"], f"{b['mb_per_sample']:.2f} MB (peak RSS / B; above the pre-batch peak: "
          f"{b['mb_per_sample_incremental']:.2f} MB)"),

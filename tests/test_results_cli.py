@@ -124,3 +124,35 @@ def test_cli_errors_exit_nonzero_and_write_nothing(tmp_path, args):
 def test_cli_check_bad_scenario():
     r = runner.invoke(app, ["check", "paper", "--set", "graph.edges.10=[1, 4, 2.0]"])
     assert r.exit_code == 2 and "Assumption 2 violated" in r.output
+
+
+_MAIN = """\
+import sys
+from cftlab.cli import main
+sys.argv = ["cftlab"] + sys.argv[1:]
+try:
+    main()
+except SystemExit as e:
+    code = e.code
+print("DASK", sys.modules.get("dask", "absent") is None, sys.modules.get("distributed", "absent") is None, code)
+"""
+
+
+def test_run_command_writes_its_result_without_importing_dask(tmp_path):
+    """`cftlab run` hides dask and dask.distributed from xarray (1.4 s of imports for a numpy-backed file; cli.py
+    NO_DASK_COMMANDS): the result is still written and reads back; `sweep` and --allow-python keep Dask."""
+    import subprocess
+    import sys
+
+    def go(*args):
+        p = subprocess.run([sys.executable, "-c", _MAIN, *args], capture_output=True, text=True, cwd=tmp_path)
+        return p.stdout.strip().splitlines()[-1], p
+
+    line, p = go("run", "paper", "--set", "simulation.t_end=0.05", "--no-progress", "--out", "r")
+    assert line == "DASK True True 0", p.stderr[-2000:]
+    with xr.open_dataset(tmp_path / "r" / "result.nc", engine="netcdf4") as ds:
+        assert ds.attrs["status"] == "complete" and ds.sizes["time"] == 6
+    line, _ = go("sweep", "--help")
+    assert line == "DASK False False 0"
+    line, _ = go("--allow-python", "run", "--help")
+    assert line == "DASK False False 0"

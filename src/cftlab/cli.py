@@ -871,11 +871,29 @@ def _one_line_warning(message: Any, category: type[Warning], filename: str, line
         sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
 
 
+# Commands that never use Dask. xarray imports dask when it builds its first Dataset (only to test whether the
+# arrays are dask arrays; 0.8 s) and dask.distributed in to_netcdf (to choose a file lock; 0.6 s), which was more
+# than half of a warm `cftlab run paper`. For these commands the two are hidden from xarray (a None entry in
+# sys.modules makes importlib report them missing), unless --allow-python lets a scenario's own modules run,
+# which may want them. sweep, rerun and study keep Dask.
+NO_DASK_COMMANDS = frozenset({"run", "check", "figures", "animate", "compare", "summary", "bounds", "converge",
+                              "claims", "scenarios"})
+
+
+def _hide_dask(argv: list[str]) -> None:
+    cmd = next((a for a in argv[1:] if not a.startswith("-")), None)
+    if cmd in NO_DASK_COMMANDS and "--allow-python" not in argv and not os.environ.get("CFTLAB_ALLOW_PYTHON"):
+        for name in ("dask", "distributed"):
+            if name not in sys.modules:
+                sys.modules[name] = None  # type: ignore[assignment]
+
+
 def main() -> None:
     """Entry point of the ``cftlab`` script."""
     import warnings
 
     warnings.showwarning = _one_line_warning
+    _hide_dask(sys.argv)
     app(prog_name="cftlab")
 
 
