@@ -12,6 +12,8 @@ import pytest
 import cftlab as cft
 from cftlab.metrics import learning_metrics
 
+pytestmark = pytest.mark.xdist_group("learning")   # its module fixtures are computed once (pyproject)
+
 SEEDS = [0, 1, 2, 3, 4]
 
 

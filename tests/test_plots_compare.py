@@ -16,6 +16,8 @@ from cftlab.compare import compare, parse_seeds
 from cftlab.errors import ConfigError
 from cftlab.metrics import comparison_metrics
 
+pytestmark = pytest.mark.xdist_group("plots_compare")   # its module fixtures are computed once (pyproject)
+
 runner = CliRunner()
 
 

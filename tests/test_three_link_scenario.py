@@ -6,6 +6,8 @@ import pytest
 
 import cftlab as cft
 
+pytestmark = pytest.mark.xdist_group("three_link_scenario")   # its module fixtures are computed once (pyproject)
+
 
 @pytest.fixture(scope="module")
 def runs():

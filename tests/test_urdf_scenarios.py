@@ -10,6 +10,9 @@ from typer.testing import CliRunner
 import cftlab as cft
 from cftlab.cli import app
 
+# one worker runs this module (pyproject: --dist loadgroup), so each arm's five-seed fixture runs once
+pytestmark = pytest.mark.xdist_group("urdf_scenarios")
+
 SEEDS = [0, 1, 2, 3, 4]
 
 
