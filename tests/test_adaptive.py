@@ -371,3 +371,20 @@ def test_converge_command_and_run_convergence(tmp_path):
     assert summ["convergence"]["refinement"]["kind"] == "tolerance"
     assert summ["convergence"]["refinement"]["refined"]["rtol"] == pytest.approx(1e-7)
     assert summ["steps_accepted"] > 0 and "convergence check" in r2.output
+
+
+def test_damping_rule_is_one_line_for_the_api_and_the_cli(tmp_path):
+    """The rule lives in tableau.fixed_tableau; System (the API) and the CLI report it in one line (exit 2)."""
+    from cftlab.engine.assemble import System
+
+    sc = _paper(**{"simulation.integrator": "bs3"})
+    model = sc.build()
+    with pytest.raises(cft.errors.ConfigError, match=r"^simulation\.damping = 2: applies to the rkc integrators only, "
+                       r"not integrator = 'bs3'$"):
+        System(model.topology, model.leaders, model.plant, model.nominal, model.offsets, model.observer,
+               model.controller, model.actuator, model.disturbance, "bs3", damping=2.0)
+    r = CliRunner().invoke(app, ["run", "paper", "--set", 'simulation.integrator="dopri5"', "--set",
+                                 "simulation.damping=2", "--out", str(tmp_path / "r")])
+    assert r.exit_code == 2
+    assert "simulation.damping = 2: applies to the rkc integrators only, not integrator = 'dopri5'" in r.output
+    assert not (tmp_path / "r").exists()

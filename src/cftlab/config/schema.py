@@ -13,7 +13,7 @@ from pydantic import Field, PrivateAttr, ValidationError, ValidationInfo, create
 
 from .. import registry
 from ..engine.part import Config
-from ..engine.tableau import ADAPTIVE, TABLEAUX, integrator_names
+from ..engine.tableau import ADAPTIVE, TABLEAUX, fixed_tableau, integrator_names
 from ..errors import RuleError
 from ..model.actuator import ActuatorConfig
 from ..model.disturbance import DisturbanceConfig
@@ -53,9 +53,11 @@ class SimulationCfg(Config):
 
     @model_validator(mode="after")
     def _damping_is_rkc(self) -> SimulationCfg:
-        if self.damping is not None and not self.integrator.startswith("rkc"):
-            raise RuleError("damping", f"= {self.damping:g}: applies to the rkc integrators only, not integrator = "
-                            f"{self.integrator!r}")
+        if self.damping is not None:
+            try:
+                fixed_tableau(self.integrator, self.damping)
+            except ValueError as exc:
+                raise RuleError("damping", str(exc)) from None
         return self
 
     @property

@@ -591,11 +591,12 @@ class System:
         self.observer, self.controller = observer, controller
         self.actuator, self.disturbance = actuator, disturbance
         self.adaptive = integrator in ADAPTIVE
-        if damping is not None and not integrator.startswith("rkc"):
-            raise ConfigError(f"simulation.damping = {damping:g}: applies to the rkc integrators only, not "
-                              f"integrator = {integrator!r}")
         self.damping = damping
-        self.tableau: Any = ADAPTIVE[integrator] if self.adaptive else fixed_tableau(integrator, damping)
+        try:
+            fixed = None if self.adaptive and damping is None else fixed_tableau(integrator, damping)
+        except ValueError as exc:
+            raise ConfigError(f"simulation.damping {exc}") from None
+        self.tableau: Any = ADAPTIVE[integrator] if fixed is None else fixed
         rec = {"Khat": "norm"} if record is None else record
         self.layout = StateLayout(N, d, tuple(getattr(controller, "blocks", ())), rec)
         L = topology.laplacian_sparse().tocsr()

@@ -191,10 +191,10 @@ ADAPTIVE = {"dopri5": _dopri5(), "bs3": _bs3()}
 def fixed_tableau(name: str, damping: float | None = None) -> Tableau:
     r"""The fixed-step table ``name``; for ``rkcS`` with ``damping`` given, RKC with that damping
     :math:`\epsilon` (``simulation.damping``; None: the default 2/13)."""
+    if damping is not None and not name.startswith("rkc"):   # the rule's one place (schema and System report it)
+        raise ValueError(f"= {damping:g}: applies to the rkc integrators only, not integrator = {name!r}")
     if damping is None or damping == RKC_DAMPING:
         return TABLEAUX[name]
-    if not name.startswith("rkc"):
-        raise ValueError(f"damping applies to the rkc integrators only, not {name!r}")
     return _damped(int(name[3:]), float(damping))
 
 
