@@ -173,9 +173,10 @@ def test_error_decreases_with_the_tolerance(reference, name):
             warnings.simplefilter("ignore", StiffnessWarning)
             ds = cft.simulate(sc, seed=0, progress=False).ds
         errs.append(float(np.abs(ds["q"].values.astype(float) - reference["q"].values).max()))
-    # q ~ 5 rad is recorded in float32 (ulp 4.8e-7), which floors the last error
+    # q ~ 5 rad is recorded in float32 (ulp 4.8e-7), which floors the last error: both records are rounded to
+    # float32, so their difference is a whole number of ulps, one or two at the floor
     assert errs[0] > 10 * errs[1] and errs[1] >= errs[2], errs
-    assert errs[0] < 2e-3 and errs[1] < 1e-5 and errs[2] <= 5e-7, errs
+    assert errs[0] < 2e-3 and errs[1] < 1e-5 and errs[2] <= 2 * 4.8e-7, errs
 
 
 def test_steps_do_not_depend_on_chunks_batches_or_the_record_grid():

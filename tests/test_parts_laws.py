@@ -13,7 +13,7 @@ from cftlab.model import disturbance as dist
 from cftlab.model import leaders as ld
 from cftlab.model import observer as obs
 from cftlab.model.local import hfna, rbf
-from cftlab.model.powers import odd_parity, sigp, smooth
+from cftlab.model.powers import lane_absp, lane_exp, lane_log, lane_sigp2, odd_parity, sigp, smooth
 
 
 @nb.njit
@@ -148,3 +148,42 @@ def test_observer_law_equilibrium_and_gains():
 def test_controller_rules_live_in_the_config(cfg, pattern):
     with pytest.raises(ValidationError, match=pattern):
         hfna.HFNAConfig(**cfg)
+
+
+@nb.njit
+def _lane_values(x, p, q):
+    out = np.empty((5, x.size))
+    for j in range(x.size):
+        out[0, j] = lane_exp(x[j] * 1e-2 * 7.0)           # arguments in [-700, 700]
+        out[1, j] = lane_log(abs(x[j]) + 1e-300)
+        out[2, j] = lane_absp(x[j], p)
+        out[3, j], out[4, j] = lane_sigp2(x[j], p, q)
+    return out
+
+
+def test_branch_free_exp_and_log_are_within_an_ulp_of_the_library():
+    """fdlibm's exp and log in branch-free form (model/powers.py, the HFNA lane law): against math.exp/log over
+    their ranges (at most 1 ulp), |x|^p and sig(x)^p at 0, at tiny arguments and for NaN and inf."""
+    rng = np.random.default_rng(0)
+    x = np.concatenate([rng.uniform(-100, 100, 20000),
+                        np.exp(rng.uniform(-690, 690, 20000)) * rng.choice([-1, 1], 20000),
+                        [0.0, -0.0, 1.0, -1.0, 1e-300, 5e-310]])
+    out = _lane_values(x, 46 / 45, 7 / 9)
+    with np.errstate(over="ignore"):
+        ref_exp = np.exp(x * 1e-2 * 7.0)
+    ok = np.isfinite(ref_exp) & (ref_exp > 1e-300)
+    assert (np.abs(out[0][ok] - ref_exp[ok]) <= np.spacing(ref_exp[ok])).all()
+    ref_log = np.log(np.abs(x) + 1e-300)
+    big = np.abs(x) + 1e-300 >= 2.3e-308
+    assert (np.abs(out[1][big] - ref_log[big]) <= np.spacing(np.abs(ref_log[big]))).all()
+    normal = np.abs(x) >= 1e-300
+    small = (np.abs(x) >= 1e-2) & (np.abs(x) <= 100)
+    for row, ref in ((2, np.abs(x) ** (46 / 45)), (3, np.sign(x) * np.abs(x) ** (46 / 45)),
+                     (4, np.sign(x) * np.abs(x) ** (7 / 9))):
+        # exp(p log|x|) carries log's rounding times |p log x| (up to 700 here), as the library version did
+        np.testing.assert_allclose(out[row][normal], ref[normal], rtol=2e-13)
+        np.testing.assert_allclose(out[row][small], ref[small], rtol=4e-15)
+    assert out[2][x == 0].tolist() == [0.0, 0.0] and out[3][x == 0].tolist() == [0.0, 0.0]
+    assert 0.0 < out[2][-1] < 1e-290   # below 1e-300: evaluated at 1e-300, never 0 for x != 0
+    bad = _lane_values(np.array([np.nan, np.inf, -np.inf]), 46 / 45, 7 / 9)
+    assert np.isnan(bad[2:]).all()

@@ -45,6 +45,7 @@ SIGNALS = ("s", "e_hat", "ed_hat", "tau", "tau1", "tau2", "psi", "F", "eps", "e"
 
 _ROBOT = """\
 ci = cl[i]
+@LANES@
 bx = oxi + i * 3 * D
 for k in range(D):
     q[k] = Y[oq + i * D + k]
@@ -62,14 +63,14 @@ for k in range(D):
     xh[k] = Y[bx + k]
     vh[k] = Y[bx + D + k]
     ah[k] = Y[bx + 2 * D + k]
-    e[k] = qm[k] - off[i, k] - xh[k]
-    ed[k] = qdm[k] - vh[k]
+    @E_HAT@
 nom_mass(PN, i, qm, M0)
 @NOM_BIAS@
 true_mass(PT, i, q, M)
 @TRUE_BIAS@
 for j in range(NC):
     cst[j] = Y[oc + i * NC + j]
+@LANE_COPY@
 ctrl_law(PC, i, ts, qm, qdm, e, ed, ah, M0, hn, cst, dcs, tau1, tau2, s, nn, work)
 for j in range(NC):
     DY[oc + i * NC + j] = dcs[j]
@@ -102,6 +103,26 @@ if wsig:
         SG[i, 12, k] = vh[k] - G[ci, 1, k]
         SG[i, 13, k] = ah[k] - G[ci, 2, k]
 """
+
+# e_hat = q_m - r_i - x_hat and its derivative (docs/model.md §5), written once: per robot in the robot block, or
+# for a block of LANES robots before it when the controller has a lane law (see _LANES)
+_E_HAT = "{e} = {qm} - off[{i}, k] - {xh}\n{ed} = {qdm} - {vh}"
+
+LANES = 8   # robots per block of a controller's lane law (its loop over LANES * d entries vectorises)
+
+# At the first robot of every block of LANES robots: e_hat of the block into EB/EDB, then the controller's lane
+# law; l_ is the robot's lane. Every robot loop sets inext = -1 and ihi = its end before it starts.
+_LANES = """\
+if i >= inext:
+    i0_ = i
+    nl_ = min(LANES, ihi - i)
+    inext = i + nl_
+    for l_ in range(nl_):
+        ii = i + l_
+        for k in range(D):
+            @E_HAT_LANE@
+    ctrl_lanes(PC, EB, EDB, PB, nl_ * D)
+l_ = i - i0_"""
 
 _BIAS_LAW = "{m}_bias({P}, i, {q}, {qd}, {h})"
 _BIAS_CORIOLIS = """\
@@ -384,6 +405,9 @@ _SCRATCH = "\n".join([*(f"{v} = stack_array(D, 0)" for v in ("q", "qd", "qn", "q
                       "cst = stack_array(@NC1@, 0)", "dcs = stack_array(@NC1@, 0)", "work = stack_array(@NW1@, 0)"])
 
 
+_LANE_SCRATCH = "\nEB = stack_array(@LD@, 0)\nEDB = stack_array(@LD@, 0)\nPB = stack_array(@NLV@, @LD@)"
+
+
 def _expand(text: str, name: str, body: str) -> str:
     """Replace every line ``<indent>@name@`` by ``body`` indented to the same column."""
     def sub(m: re.Match[str]) -> str:
@@ -634,6 +658,8 @@ class System:
                     ns[f"{m}_{k}"] = laws[k]
         if self.has_projection:
             ns["ctrl_project"] = type(self.controller).laws["project"]
+        if self.has_lanes:
+            ns["ctrl_lanes"] = type(self.controller).laws["lanes"]
         if self.events is not None and self.events.any:
             from ..model import events as ev_laws
 
@@ -642,6 +668,29 @@ class System:
         for j, f in enumerate(self.leaders.laws()):
             ns[f"leader_{j}"] = f
         return ns
+
+    @property
+    def has_lanes(self) -> bool:
+        """True when the controller has a lane law (``lanes``: its per-joint powers for a block of robots)."""
+        return "lanes" in type(self.controller).laws
+
+    def _lane_source(self, robot: str, ev: Any) -> str:
+        """The robot block with e_hat computed per robot, or, for a controller with a lane law, per block of LANES
+        robots (measured q, q-dot where the events add noise) and the lane values copied into the law's work."""
+        if not self.has_lanes:
+            e = _E_HAT.format(e="e[k]", ed="ed[k]", qm="qm[k]", qdm="qdm[k]", i="i", xh="xh[k]", vh="vh[k]")
+            return _expand(_expand(_expand(robot, "E_HAT", e), "LANES", "pass"), "LANE_COPY", "pass")
+        noisy = ev is not None and ev.any
+        qm, qdm = (("(EQM[b, ii, k] if noisy else Y[oq + ii * D + k])",
+                    "(EQM[b, ii, D + k] if noisy else Y[oqd + ii * D + k])") if noisy else
+                   ("Y[oq + ii * D + k]", "Y[oqd + ii * D + k]"))
+        lane = _E_HAT.format(e="EB[l_ * D + k]", ed="EDB[l_ * D + k]", qm=qm, qdm=qdm, i="ii",
+                             xh="Y[oxi + ii * 3 * D + k]", vh="Y[oxi + ii * 3 * D + D + k]")
+        off = int(self.controller.lane_offset)
+        copy = (f"for c_ in range({self.controller.lane_values}):\n    for k in range(D):\n"
+                f"        work[{off} + c_ * D + k] = PB[c_, l_ * D + k]")
+        robot = _expand(robot, "E_HAT", "e[k] = EB[l_ * D + k]\ned[k] = EDB[l_ * D + k]")
+        return _expand(_expand(robot, "LANES", _expand(_LANES, "E_HAT_LANE", lane)), "LANE_COPY", copy)
 
     @property
     def has_projection(self) -> bool:
@@ -667,6 +716,7 @@ class System:
         record = _expand(_RECORD, "REC_CTRL", "\n".join(rec_ctrl) or "pass")
         robot = _expand(_expand(_ROBOT, "NOM_BIAS", _bias(self.nominal, "nom")), "TRUE_BIAS", _bias(self.plant, "true"))
         ev = self.events
+        robot = self._lane_source(robot, ev)
         robot = _robot_source(robot, ev)
         start, end = "pass", "pass"
         if ev is not None and ev.any:   # the delay line and the packets (no-ops without delay or loss)
@@ -678,19 +728,25 @@ class System:
         calls = "\n".join(f"    leader_{j}(PL[{j}], t, G)" for j in range(len(self.leaders.laws())))
         work = int(getattr(self.controller, "work_size", d))
         src = tmpl.replace("@PARTS@", parts).replace("@D@", str(d)).replace("@NC@", str(lay.nc))
-        src = src.replace("@NW@", str(work)).replace("@NRS@", str(lay.n_rec))
+        src = src.replace("@NW@", str(work)).replace("@NRS@", str(lay.n_rec)).replace("@LANES@", str(LANES))
         src = _expand(src, "LEADER_CALLS", calls)
         src = _expand(src, "STEPS", steps)
         src = _expand(src, "ADAPTIVE", _expand(_expand(_ADAPTIVE, "RECORD_AT", _RECORD_AT), "FIRST_STAGE",
                                                _FIRST_STAGE))
         src = _expand(src, "ROBOT", robot)
         src = _expand(src, "RECORD", record)
-        src = _expand(src, "SCRATCH", _SCRATCH)
+        src = _expand(src, "SCRATCH", _SCRATCH + (_LANE_SCRATCH if self.has_lanes else ""))
         proj = self.has_projection
         src = _expand(src, "PROJECT_ADAPTIVE", "if ctrl_project(PC, i, x, oc + i * NC):\n    moved = True" if proj
                       else "pass")
         src = _expand(src, "PROJECT", "ctrl_project(PC, i, x, oc + i * NC)" if proj else "pass")
         src = src.replace("@NC1@", str(max(lay.nc, 1))).replace("@NW1@", str(max(work, 1)))
+        if self.has_lanes:
+            src = src.replace("@LD@", str(LANES * d)).replace("@NLV@", str(self.controller.lane_values))
+            # every robot loop starts its blocks afresh: inext = -1, ihi = the loop's end
+            src = re.sub(r"(?m)^( *)for i in range\((?:([^,()]+), )?([^,()]+)\):\n\1    ci = cl\[i\]",
+                         lambda m: f"{m.group(1)}inext = -1\n{m.group(1)}i0_ = 0\n{m.group(1)}ihi = {m.group(3)}\n"
+                                   f"{m.group(0)}", src)
         if ev is not None and ev.any:   # the interval's tables once per stage, before every robot loop
             src = re.sub(r"(?m)^( *)dist_law\(PD, ts, dist\)$",
                          lambda m: m.group(0) + "\n" + "\n".join(m.group(1) + ln for ln in _EVENTS_STAGE.splitlines()),

@@ -43,7 +43,7 @@ from pydantic import Field, field_validator, model_validator
 from ...engine.linalg import computed_torque, spd_solve
 from ...engine.part import Config, Part, law
 from ...errors import RuleError
-from ..powers import MODES, absp, sigp2, smooth
+from ..powers import MODES, lane_absp, lane_sigp2, smooth
 from .rbf import RBFConfig, RBFNetwork, RBFParams, features
 
 __all__ = ["HFNAConfig", "HFNAController"]
@@ -122,29 +122,46 @@ class HFNAParams(NamedTuple):
     rbf: RBFParams
 
 
+LANE_VALUES = 3   # per joint from `lanes`: s_hat, N o s_hat, and v - a_hat (the part of tau_2's v without a_hat)
+
+
+@law
+def lanes(P, E, ED, OUT, n):
+    """The sliding vector and the powers of eq. (6) for n joint entries at once (entries of several robots: SIMD
+    lanes). ``E``, ``ED``: e_hat and its derivative; ``OUT[0]`` s_hat (eq. (5)), ``OUT[1]`` N o s_hat,
+    ``OUT[2]`` the terms of v other than a_hat. Branch-free powers (:func:`lane_absp`), so the loop vectorises.
+    """
+    for j in range(n):
+        ek = E[j]
+        edk = ED[j]
+        ea = lane_absp(ek, P.a)
+        D = P.eta0 + P.sigma0 * ea
+        w = edk / D
+        tw = lane_absp(w, P.p_n)
+        sk = ek + w * tw
+        OUT[0, j] = sk
+        OUT[1, j] = P.n4m4 * tw / D * sk
+        gam = -P.sigma0 * P.a * (ea / ek if ek != 0.0 else 0.0)
+        hi, lo = lane_sigp2(sk, P.p_hi, P.p_lo)
+        OUT[2, j] = (-gam * edk * edk / D - P.p_lo * D * D * (w / tw if w != 0.0 else 0.0)
+                     - (P.sigma4 * hi + P.eta4 * lo))
+
+
 @law
 def control(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
     """Eq. (6) for robot i at time t. State ``c`` = (K_hat row-major (m, d), varpi_hat).
 
-    ``work`` (d + m + 2d + d^2): v of tau_2 then y_i, phi, N o s_hat, a copy of H_i0 for the Cholesky solve.
+    ``work`` (3d + m + d^2 + 3d): v of tau_2 then y_i, phi, N o s_hat, a copy of H_i0 for the Cholesky solve,
+    then this robot's values from :func:`lanes` (``LANE_VALUES`` rows of d, filled by the kernel).
     """
     d = q.shape[0]
     m = P.m
     ns = work[d + m:d + m + d]
+    pre = work[3 * d + m + d * d:]
     for k in range(d):
-        ek = e[k]
-        edk = ed[k]
-        ea = absp(ek, P.a)
-        D = P.eta0 + P.sigma0 * ea
-        w = edk / D
-        tw = absp(w, P.p_n)
-        sk = ek + w * tw
-        s[k] = sk
-        ns[k] = P.n4m4 * tw / D * sk
-        gam = -P.sigma0 * P.a * (ea / ek if ek != 0.0 else 0.0)
-        hi, lo = sigp2(sk, P.p_hi, P.p_lo)
-        delta = P.sigma4 * hi + P.eta4 * lo
-        work[k] = ah[k] - gam * edk * edk / D - P.p_lo * D * D * (w / tw if w != 0.0 else 0.0) - delta
+        s[k] = pre[k]
+        ns[k] = pre[d + k]
+        work[k] = ah[k] + pre[2 * d + k]
     computed_torque(M0, h0, work, tau2)
     if P.compensation:
         features(P.rbf, q, qd, work, d)
@@ -221,7 +238,8 @@ class HFNAController(Part):
     """The paper's local layer; state blocks ``Khat`` (m, d) and ``varpi`` () per robot."""
 
     Config = HFNAConfig
-    laws: ClassVar[dict[str, Any]] = {"control": control, "project": project}
+    laws: ClassVar[dict[str, Any]] = {"control": control, "project": project, "lanes": lanes}
+    lane_values = LANE_VALUES
 
     def __init__(self, cfg: HFNAConfig | None = None, *, n_robots: int, dof: int, compensation: bool = True,
                  sign: str | None = None, **kw: Any) -> None:
@@ -250,6 +268,11 @@ class HFNAController(Part):
 
     @property
     def work_size(self) -> int:
+        return 3 * self.dof + self.rbf.n_neurons + self.dof * self.dof + LANE_VALUES * self.dof
+
+    @property
+    def lane_offset(self) -> int:
+        """Where :func:`control` reads its values from :func:`lanes` in ``work``."""
         return 3 * self.dof + self.rbf.n_neurons + self.dof * self.dof
 
     def params(self) -> HFNAParams:
