@@ -16,8 +16,7 @@ import numpy as np
 from ..engine.bits import as_f64, as_i64
 from ..engine.part import law
 
-__all__ = ["MODES", "absp", "lane_absp", "lane_exp", "lane_log", "lane_sigp2", "odd_parity", "sgn", "sigp", "sigp2",
-           "smooth"]
+__all__ = ["MODES", "lane_absp", "lane_exp", "lane_log", "lane_sigp2", "odd_parity", "sgn", "sigp", "smooth"]
 
 MODES = {"tanh": 0, "sat": 1, "sign": 2}
 
@@ -41,25 +40,6 @@ def sigp(x, p):
     if x < 0.0:
         return -math.exp(p * math.log(-x))
     return 0.0
-
-
-@law
-def absp(x, p):
-    r""":math:`|x|^p` for p > 0, 0 at 0."""
-    return math.exp(p * math.log(abs(x))) if x != 0.0 else 0.0
-
-
-@law
-def sigp2(x, p, q):
-    r""":math:`(\mathrm{sig}(x)^p, \mathrm{sig}(x)^q)` from one logarithm."""
-    if x == 0.0:
-        return 0.0, 0.0
-    lx = math.log(abs(x))
-    a = math.exp(p * lx)
-    b = math.exp(q * lx)
-    if x < 0.0:
-        return -a, -b
-    return a, b
 
 
 @law
@@ -134,7 +114,7 @@ def lane_log(x):
 
 @law
 def lane_absp(x, p):
-    r""":math:`|x|^p` (p > 0) as :func:`absp`, branch-free; 0 at 0. Below 1e-300 in modulus the logarithm is
+    r""":math:`|x|^p` (p > 0), branch-free; 0 at 0. Below 1e-300 in modulus the logarithm is
     taken at 1e-300 (so :math:`|x|^p` is over-estimated there, never 0 for x != 0, and stays far below 1)."""
     ax = abs(x)
     v = lane_exp(p * lane_log(max(ax, 1e-300)))
@@ -143,7 +123,7 @@ def lane_absp(x, p):
 
 @law
 def lane_sigp2(x, p, q):
-    r""":math:`(\mathrm{sig}(x)^p, \mathrm{sig}(x)^q)` as :func:`sigp2`, branch-free, from one logarithm (taken at
+    r""":math:`(\mathrm{sig}(x)^p, \mathrm{sig}(x)^q)`, branch-free, from one logarithm (taken at
     1e-300 below it, as in :func:`lane_absp`); (0, 0) at 0."""
     ax = abs(x)
     lx = lane_log(max(ax, 1e-300))
