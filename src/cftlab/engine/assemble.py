@@ -615,7 +615,6 @@ class System:
         self.observer, self.controller = observer, controller
         self.actuator, self.disturbance = actuator, disturbance
         self.adaptive = integrator in ADAPTIVE
-        self.damping = damping
         try:
             fixed = None if self.adaptive and damping is None else fixed_tableau(integrator, damping)
         except ValueError as exc:
@@ -686,8 +685,9 @@ class System:
                    ("Y[oq + ii * D + k]", "Y[oqd + ii * D + k]"))
         lane = _E_HAT.format(e="EB[l_ * D + k]", ed="EDB[l_ * D + k]", qm=qm, qdm=qdm, i="ii",
                              xh="Y[oxi + ii * 3 * D + k]", vh="Y[oxi + ii * 3 * D + D + k]")
-        off = int(self.controller.lane_offset)
-        copy = (f"for c_ in range({self.controller.lane_values}):\n    for k in range(D):\n"
+        nlv = int(self.controller.lane_values)   # into the last nlv * d entries of the law's work
+        off = int(self.controller.work_size) - nlv * self.dof
+        copy = (f"for c_ in range({nlv}):\n    for k in range(D):\n"
                 f"        work[{off} + c_ * D + k] = PB[c_, l_ * D + k]")
         robot = _expand(robot, "E_HAT", "e[k] = EB[l_ * D + k]\ned[k] = EDB[l_ * D + k]")
         return _expand(_expand(robot, "LANES", _expand(_LANES, "E_HAT_LANE", lane)), "LANE_COPY", copy)

@@ -152,12 +152,12 @@ def control(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
     """Eq. (6) for robot i at time t. State ``c`` = (K_hat row-major (m, d), varpi_hat).
 
     ``work`` (3d + m + d^2 + 3d): v of tau_2 then y_i, phi, N o s_hat, a copy of H_i0 for the Cholesky solve,
-    then this robot's values from :func:`lanes` (``LANE_VALUES`` rows of d, filled by the kernel).
+    then, in its last ``LANE_VALUES`` d entries, this robot's values from :func:`lanes` (filled by the kernel).
     """
     d = q.shape[0]
     m = P.m
     ns = work[d + m:d + m + d]
-    pre = work[3 * d + m + d * d:]
+    pre = work[work.shape[0] - LANE_VALUES * d:]
     for k in range(d):
         s[k] = pre[k]
         ns[k] = pre[d + k]
@@ -269,11 +269,6 @@ class HFNAController(Part):
     @property
     def work_size(self) -> int:
         return 3 * self.dof + self.rbf.n_neurons + self.dof * self.dof + LANE_VALUES * self.dof
-
-    @property
-    def lane_offset(self) -> int:
-        """Where :func:`control` reads its values from :func:`lanes` in ``work``."""
-        return 3 * self.dof + self.rbf.n_neurons + self.dof * self.dof
 
     def params(self) -> HFNAParams:
         c = self.cfg
