@@ -21,5 +21,14 @@ def paper_runs(paper):
 
 
 @pytest.fixture(scope="session")
+def paper_fine_short():
+    """Fine fixed-step RK4 (dt = 1e-5) of the paper's first 0.3 s (records every 0.01 s): the reference of the
+    error-controlled integrators (tests marked ``xdist_group("fine-rk4")`` share one worker, so it runs once)."""
+    sc = cft.load_scenario("paper", {"simulation.t_end": 0.3, "simulation.record_every": 0.01,
+                                     "simulation.dt": 1e-5})
+    return cft.simulate(sc, seed=0, progress=False).ds
+
+
+@pytest.fixture(scope="session")
 def paper_run0(paper_runs):
     return paper_runs[0]

@@ -156,11 +156,12 @@ def test_rkc_is_second_order_on_a_smooth_system(s):
 
 # ------------------------------------------------------------------ the engine
 @pytest.fixture(scope="module")
-def reference():
+def reference(paper_fine_short):
     """Fine fixed-step RK4 (dt = 1e-5) of the first 0.3 s: the reference for the adaptive runs."""
-    return cft.simulate(_paper(**{"simulation.dt": 1e-5}), seed=0, progress=False).ds
+    return paper_fine_short
 
 
+@pytest.mark.xdist_group("fine-rk4")
 @pytest.mark.parametrize("name", ["dopri5", "bs3"])
 def test_error_decreases_with_the_tolerance(reference, name):
     """Global error of q over 0.3 s against fine RK4. Measured: at rtol >= 1e-5 dopri5 runs near its stability
@@ -389,3 +390,29 @@ def test_damping_rule_is_one_line_for_the_api_and_the_cli(tmp_path):
     assert r.exit_code == 2
     assert "simulation.damping = 2: applies to the rkc integrators only, not integrator = 'dopri5'" in r.output
     assert not (tmp_path / "r").exists()
+
+
+def test_a_zero_valued_metric_passes_on_its_size_not_its_change(monkeypatch):
+    """final max |x~| (exact value 0 once the observer has settled) at 2.6e-6 against 1.4e-8 rad, the paper's
+    measured floors at 5e-4 and 5e-5 s: a change of 99 %, yet both far below 1 % of the settling tolerance.
+    A regression check of the rule, on stand-in runs: the other metrics are equal."""
+    from cftlab import convergence as cv
+
+    class Run:
+        def __init__(self, x):
+            self.x = x
+            t = np.linspace(0, 1, 3)
+            import xarray as xr
+
+            self.ds = xr.Dataset({"e": (("time", "robot", "axis"), np.zeros((3, 1, 2)))}, coords={"time": t},
+                                 attrs={"wall_time_s": 0.1})
+
+        def summary(self):
+            return {"observer_time": 0.42, "final_max_abs_e": 6.4e-3, "final_max_abs_xtilde": self.x}
+
+    for xa, xb, ok in ((2.6e-6, 1.4e-8, True), (3e-5, 1e-6, False), (0.5, 0.499, True)):
+        runs = iter([Run(xa), Run(xb)])
+        monkeypatch.setattr("cftlab.simulation.simulate", lambda *a, runs=runs, **k: next(runs))
+        res = cv.convergence(cft.load_scenario("paper"), 0)
+        row = next(r for r in res["metrics"] if r["metric"] == "final_max_abs_xtilde")
+        assert row["passed"] is ok and res["passed"] is ok, (xa, xb, row)

@@ -131,8 +131,8 @@ def test_fixed_time_study_cli(tmp_path):
     """Two families, two magnitudes, an error-controlled integrator and the rtol/10 rerun of each first sample."""
     out = tmp_path / "study"
     r = runner.invoke(app, ["study", "fixed-time", "paper", "--samples", "2", "--k-min", "-1", "--k-max", "0",
-                            "--families", "observer,tracking", "--set", "simulation.t_end=1.0", "--out", str(out),
-                            "--no-progress"], env={"COLUMNS": "200"})
+                            "--integrator", "bs3", "--families", "observer,tracking", "--set", "simulation.t_end=1.0",
+                            "--out", str(out), "--no-progress"], env={"COLUMNS": "200"})
     assert r.exit_code == 0, r.output
     assert {p.name for p in out.iterdir()} == {"study.csv", "study.json", "study.png", "study.pdf"}
     text = r.output.replace("\n", " ")

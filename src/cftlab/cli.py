@@ -618,9 +618,12 @@ def study_fixed_time(scenario: ScenarioArg = "paper",
                      k_max: Annotated[int, typer.Option(help="Largest magnitude exponent k.")] = 4,
                      families: Annotated[str, typer.Option(help="observer, tracking, both (comma-separated).")] =
                      "observer,tracking,both",
-                     integrator: Annotated[str, typer.Option(help="bs3 or dopri5 (error-controlled), or 'scenario' "
-                                                             "for the scenario's own integrator and step.")] = "bs3",
-                     rtol: Annotated[float, typer.Option(help="Relative tolerance (atol = rtol / 100).")] = 1e-6,
+                     integrator: Annotated[str, typer.Option(
+                         help="ros34pw2 (linearly implicit: reaches 10^4), bs3 or dopri5 (explicit, error-controlled), "
+                              "or 'scenario' for the scenario's own integrator and step.")] = "ros34pw2",
+                     rtol: Annotated[float | None, typer.Option(
+                         help="Relative tolerance (atol = rtol / 100; default 1e-4 for ros34pw2, 1e-6 for the "
+                              "explicit pairs).")] = None,
                      seed: Annotated[int, typer.Option(help="Root seed.")] = 0,
                      workers: Annotated[int, typer.Option(help="Worker processes (one family x magnitude each).")] = 1,
                      set_: SetOpt = None,
@@ -636,8 +639,10 @@ def study_fixed_time(scenario: ScenarioArg = "paper",
         _fail(f"--k-max = {k_max}: expected >= --k-min = {k_min}")
     if samples < 1:
         _fail(f"--samples = {samples}: expected >= 1")
-    if integrator not in ("bs3", "dopri5", "scenario"):
-        _fail(f"--integrator = {integrator!r}: expected bs3, dopri5 or scenario")
+    if integrator not in ("ros34pw2", "bs3", "dopri5", "scenario"):
+        _fail(f"--integrator = {integrator!r}: expected ros34pw2, bs3, dopri5 or scenario")
+    if rtol is None:
+        rtol = 1e-4 if integrator == "ros34pw2" else 1e-6
     if not (rtol > 0 and math.isfinite(rtol)):
         _fail(f"--rtol = {rtol}: expected a positive number")
     fams = [f.strip() for f in families.split(",") if f.strip()]

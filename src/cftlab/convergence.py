@@ -6,7 +6,11 @@ r"""Convergence evidence for one run: the same scenario and seed again with a ti
 so settling times resolve to it. It reports every headline metric of both runs, with their absolute
 and relative change, and the largest difference of :math:`e_i(t)` over the run. The criteria of the
 README ("Numerical trust") are checked: metrics change by < 1 % (or by less than :data:`ABS_FLOOR`), times by
-< 2 ms.
+< 2 ms. A metric whose exact value is 0 (:data:`ZERO_METRICS`: the observer's final error, 0 once it has
+settled on leaders it models exactly) has no relative change to test: what is computed is a floor the
+method leaves (it scales as h² for rkc10, RK4 and Heun alike, README "Numerical trust"). It also passes when
+both runs put it below :data:`ZERO_FLOOR`, 0.1 % of the observer's settling tolerance; before the observer
+has settled (a short run) the ordinary rule applies.
 """
 
 from __future__ import annotations
@@ -16,9 +20,11 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ABS_FLOOR", "METRICS", "TIME_METRICS", "convergence", "tightened"]
+__all__ = ["ABS_FLOOR", "METRICS", "TIME_METRICS", "ZERO_FLOOR", "ZERO_METRICS", "convergence", "tightened"]
 
-ABS_FLOOR = 1e-6   # rad, rad/s, N m: a change below it passes (the observer's error floor is set by the step)
+ABS_FLOOR = 1e-6   # rad, rad/s, N m: a change below it passes
+ZERO_METRICS = ("final_max_abs_xtilde",)   # exact value 0: judged by its size, not by its change
+ZERO_FLOOR = 1e-5  # rad: 0.1 % of the observer's settling tolerance 1e-2 (metrics.summary's observer_tol)
 
 TIME_METRICS = ("observer_time", "observer_time_x", "observer_time_v", "tracking_time", "tracking_time_fine")
 METRICS = (*TIME_METRICS, "final_max_abs_e", "final_max_abs_ed", "final_max_abs_xtilde", "peak_abs_tau",
@@ -100,7 +106,10 @@ def convergence(scenario: Any, seed: int | None = None, factor: float | None = N
             continue
         d = abs(float(va) - float(vb))
         rel = d / abs(float(vb)) if vb else (0.0 if d == 0 else math.inf)
-        passed = d < 2e-3 + 1e-12 if m in TIME_METRICS else (rel < 0.01 or d < ABS_FLOOR)
+        if m in TIME_METRICS:
+            passed = d < 2e-3 + 1e-12
+        else:
+            passed = rel < 0.01 or d < ABS_FLOOR or (m in ZERO_METRICS and max(abs(va), abs(vb)) < ZERO_FLOOR)
         ok = ok and passed
         rows.append({"metric": m, "base": va, "refined": vb, "abs_change": d, "rel_change": rel, "passed": passed})
     ea = a.ds["e"].values.astype(float)
@@ -114,5 +123,6 @@ def convergence(scenario: Any, seed: int | None = None, factor: float | None = N
             cost[f"refined_{key}"] = int(b.ds.attrs[key])
     return {"scenario": sc.name, "seed": seed, "integrator": s.integrator, "refinement": what, "factor": f,
             "record_every": rec, "metrics": rows, "max_abs_de": de, "max_abs_de_at": t_worst, "cost": cost,
-            "criteria": f"metrics change < 1 % (or < {ABS_FLOOR:g} in absolute terms), times < 2 ms",
+            "criteria": f"metrics change < 1 % (or < {ABS_FLOOR:g} in absolute terms), times < 2 ms, "
+                        f"or for {', '.join(ZERO_METRICS)} (exact value 0) < {ZERO_FLOOR:g} in both runs",
             "passed": bool(ok)}

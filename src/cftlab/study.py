@@ -11,9 +11,10 @@ norm ``M`` in uniformly random directions:
 
 Each sample's observer settling time (max|x~|,|v~|,|a~| < ``observer_tol``) and tracking settling times
 (all |e_i| within ±0.1 and ±0.01) are compared with the bounds T_e, T_l, T_f (cftlab.bounds). Runs use an
-error-controlled integrator (default bs3, rtol 1e-6); the first sample of every (family, magnitude) is run
-again at a 10x tighter tolerance, and the change of its settling times is the step-size evidence. Diverged
-runs are reported, never dropped silently.
+error-controlled integrator: by default the linearly implicit ros34pw2 at rtol 1e-4 (cftlab.engine.rosenbrock),
+which the stiffness of magnitudes 10³-10⁴ needs (explicit bs3 at rtol 1e-6 is the other choice); the first
+sample of every (family, magnitude) is run again at a 10x tighter tolerance, and the change of its settling
+times is the step-size evidence. Diverged runs are reported, never dropped silently.
 """
 
 from __future__ import annotations
@@ -112,12 +113,18 @@ def _one_magnitude(scenario_toml: str, k: float, seeds: list[int], observer_tol:
 
 def fixed_time_study(scenario: Any, ks: Sequence[float] = (-2, -1, 0, 1, 2, 3, 4), samples: int = 5, seed: int = 0,
                      observer_tol: float = 1e-2, workers: int = 1, progress: bool = True,
-                     families: Sequence[str] = FAMILIES, integrator: str | None = "bs3", rtol: float = 1e-6,
-                     atol: float = 1e-8, record_every: float | None = None) -> dict[str, Any]:
+                     families: Sequence[str] = FAMILIES, integrator: str | None = "ros34pw2",
+                     rtol: float | None = None, atol: float | None = None, record_every: float | None = None
+                     ) -> dict[str, Any]:
     """Run the study; returns ``{"rows": [...], "per_magnitude": [...], "bounds": {...}, "verdicts": {...}}``.
 
     ``integrator = None`` keeps the scenario's own integrator and step (the study of earlier releases).
+    ``rtol`` defaults to 1e-4 for ros34pw2 and 1e-6 for the explicit pairs, ``atol`` to ``rtol / 100``.
     """
+    if rtol is None:
+        rtol = 1e-4 if integrator == "ros34pw2" else 1e-6
+    if atol is None:
+        atol = rtol / 100
     from .bounds import paper_times
     from .config import load_scenario
     from .errors import ConfigError
@@ -182,10 +189,35 @@ def fixed_time_study(scenario: Any, ks: Sequence[float] = (-2, -1, 0, 1, 2, 3, 4
                 for fam in families}
     return {"rows": rows, "per_magnitude": per, "bounds": bounds, "verdicts": verdicts,
             "verdict": " | ".join(f"{f}: {v}" for f, v in verdicts.items()), "families": list(families),
+            "scenario": sc.name, "changes": _changes(sc),
             "t_end": sc.simulation.t_end, "observer_tol": observer_tol, "samples": samples, "seed": seed,
             "integrator": sc.simulation.integrator,
             "rtol": sc.simulation.rtol if sc.simulation.adaptive else None,
             "dt": None if sc.simulation.adaptive else sc.simulation.dt}
+
+
+def _changes(sc: Any) -> list[str]:
+    """``key = value`` for every scenario entry (outside ``simulation``) that differs from the packaged scenario of
+    the same name: a study of a modified scenario says so in its file and figure."""
+    from .config import load_scenario
+    from .errors import CftlabError
+
+    try:
+        base = load_scenario(sc.name).to_dict()
+    except CftlabError:
+        return []
+
+    def flat(d: Any, pre: str = "") -> dict[str, Any]:
+        if isinstance(d, dict):
+            out: dict[str, Any] = {}
+            for k, v in d.items():
+                out.update(flat(v, f"{pre}{k}."))
+            return out
+        return {pre[:-1]: d}
+
+    a, b = flat(sc.to_dict()), flat(base)
+    return [f"{k} = {a.get(k)}" for k in sorted(set(a) | set(b))
+            if not k.startswith(("simulation.", "name", "description")) and a.get(k) != b.get(k)]
 
 
 def _stat(rows: list[dict[str, Any]], key: str, stat: str) -> float | None:
@@ -266,8 +298,12 @@ def plot_study(study: dict[str, Any], out_png: str | Path | None = None):
     axes[0][0].set_ylabel("settling time (s)")
     how = (f"{study.get('integrator')} rtol {study['rtol']:g}" if study.get("rtol") else
            f"{study.get('integrator', 'rk4')} dt {study.get('dt')}")
-    fig.suptitle(f"Fixed-time study: settling time vs initial magnitude ({study['samples']} samples per point, "
-                 f"{how})", fontsize=11)
+    what = study.get("scenario", "")
+    if study.get("changes"):
+        what += " with " + ", ".join(study["changes"])
+    fig.suptitle(f"Fixed-time study of {what}: settling time vs initial magnitude ({study['samples']} samples per "
+                 f"point, {how})" if what else f"Fixed-time study: settling time vs initial magnitude "
+                 f"({study['samples']} samples per point, {how})", fontsize=11)
     if out_png is not None:
         fig.savefig(out_png, dpi=130)
     return fig

@@ -13,7 +13,7 @@ from pydantic import Field, PrivateAttr, ValidationError, ValidationInfo, create
 
 from .. import registry
 from ..engine.part import Config
-from ..engine.tableau import ADAPTIVE, TABLEAUX, fixed_tableau, integrator_names
+from ..engine.tableau import ADAPTIVE, LINEARLY_IMPLICIT, TABLEAUX, fixed_tableau, integrator_names
 from ..errors import RuleError
 from ..model.actuator import ActuatorConfig
 from ..model.disturbance import DisturbanceConfig
@@ -47,7 +47,7 @@ class SimulationCfg(Config):
     @field_validator("integrator")
     @classmethod
     def _integrator(cls, v: str) -> str:
-        if v not in TABLEAUX and v not in ADAPTIVE:
+        if v not in TABLEAUX and v not in ADAPTIVE and v not in LINEARLY_IMPLICIT:
             raise ValueError(f"= {v!r}: expected one of {integrator_names()}")
         return v
 
@@ -63,7 +63,7 @@ class SimulationCfg(Config):
     @property
     def adaptive(self) -> bool:
         """True for an error-controlled integrator (``dt`` is then not used)."""
-        return self.integrator in ADAPTIVE
+        return self.integrator in ADAPTIVE or self.integrator in LINEARLY_IMPLICIT
 
     @field_validator("backend")
     @classmethod

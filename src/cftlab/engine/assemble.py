@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 
 from ..errors import ConfigError, SimulationDiverged
 from .linalg import solve_default
-from .tableau import ADAPTIVE, TABLEAUX, fixed_tableau, integrator_names
+from .tableau import ADAPTIVE, LINEARLY_IMPLICIT, TABLEAUX, fixed_tableau, integrator_names
 
 __all__ = ["ADAPTIVE_STATE", "ROBOTS_MODE_MIN", "SIGNALS", "StateLayout", "System"]
 
@@ -607,19 +607,28 @@ class System:
         offsets = np.ascontiguousarray(offsets, dtype=float)
         if offsets.shape != (N, d):
             raise ConfigError(f"formation.offsets: expected shape ({N}, {d}), got {offsets.shape}")
-        if integrator not in TABLEAUX and integrator not in ADAPTIVE:
+        if integrator not in TABLEAUX and integrator not in ADAPTIVE and integrator not in LINEARLY_IMPLICIT:
             raise ConfigError(f"simulation.integrator = {integrator!r}: expected one of {integrator_names()}")
+        self.implicit = integrator in LINEARLY_IMPLICIT
+        if self.implicit:
+            from .rosenbrock import MAX_OBSERVER
+
+            if 3 * N * d > MAX_OBSERVER:
+                raise ConfigError(f"simulation.integrator = {integrator!r}: the observer block has 3 N d = {3 * N * d} "
+                                  f"entries, and the linearly implicit method factors it densely (at most "
+                                  f"{MAX_OBSERVER}); use bs3, dopri5 or a fixed-step method for this network")
         self.topology, self.leaders = topology, leaders
         self.plant, self.nominal = plant, nominal
         self.offsets = offsets
         self.observer, self.controller = observer, controller
         self.actuator, self.disturbance = actuator, disturbance
-        self.adaptive = integrator in ADAPTIVE
+        self.adaptive = integrator in ADAPTIVE or self.implicit
         try:
             fixed = None if self.adaptive and damping is None else fixed_tableau(integrator, damping)
         except ValueError as exc:
             raise ConfigError(f"simulation.damping {exc}") from None
-        self.tableau: Any = ADAPTIVE[integrator] if fixed is None else fixed
+        self.tableau: Any = (LINEARLY_IMPLICIT[integrator] if self.implicit else
+                             ADAPTIVE[integrator] if fixed is None else fixed)
         rec = {"Khat": "norm"} if record is None else record
         self.layout = StateLayout(N, d, tuple(getattr(controller, "blocks", ())), rec)
         L = topology.laplacian_sparse().tocsr()
@@ -957,7 +966,6 @@ class System:
         """
         x = np.asarray(x, dtype=float).reshape(-1)
         lay = self.layout
-        N, d, nc = lay.n_robots, lay.dof, lay.nc
         f0 = self.rhs(t, x)
         eps = _fd_step(x, f0, h)
         # observer block
@@ -972,15 +980,7 @@ class System:
                 lam.append(np.linalg.eigvals(Jo))
         else:
             lam.append(self._observer_arnoldi(t, x, f0, eps, ox, k, h))
-        # local blocks: the robot-major index of each robot's local entries, shape (N, 2d + nc)
-        idx = np.concatenate([lay.oq + np.arange(N * d).reshape(N, d), lay.oqd + np.arange(N * d).reshape(N, d),
-                              lay.oc + np.arange(N * nc).reshape(N, nc)], axis=1)
-        m = idx.shape[1]
-        delta = eps                         # on every entry: the columns of the dense difference Jacobian
-        X = np.repeat(x[None], m, axis=0)
-        X[np.arange(m)[:, None], idx.T] += delta
-        F = self.rhs(t, X)
-        Jl = np.transpose((F[:, idx] - f0[idx][None]) / delta, (1, 2, 0))   # (robot, row, column)
+        Jl = self.local_jacobian(t, x, f0, eps)
         Jl = Jl[np.isfinite(Jl).all(axis=(1, 2))]
         # blocks in decreasing order of their infinity norm, a bound on their spectral radius: stop when the
         # next bound is below the k-th largest modulus found (exact; most blocks of a large network are skipped)
@@ -993,6 +993,26 @@ class System:
             lam.append(np.linalg.eigvals(Jl[order[lo:lo + 32]]).reshape(-1))
         out = np.concatenate(lam)
         return out[np.argsort(-np.abs(out))][:k]
+
+    def local_index(self) -> NDArray[np.int64]:
+        """The flat indices of every robot's local entries (q_i, q̇_i, controller state), shape (N, 2d + n_c)."""
+        lay = self.layout
+        N, d, nc = lay.n_robots, lay.dof, lay.nc
+        return np.concatenate([lay.oq + np.arange(N * d).reshape(N, d), lay.oqd + np.arange(N * d).reshape(N, d),
+                               lay.oc + np.arange(N * nc).reshape(N, nc)], axis=1)
+
+    def local_jacobian(self, t: float, x: Arr, f0: Arr, delta: float | Arr, f: Any = None) -> Arr:
+        """Every robot's local block of the difference Jacobian of :meth:`rhs` at ``(t, x)``, shape (N, m, m) with
+        m = 2d + n_c, from m evaluations: column c of every block at once (no robot's local layer sees
+        another's). ``delta``: the difference step, a number or one per entry of :meth:`local_index` (N, m);
+        ``f(t, X)``: the right-hand side (default :meth:`rhs`)."""
+        idx = self.local_index()
+        m = idx.shape[1]
+        dl = np.broadcast_to(np.asarray(delta, dtype=float), idx.shape).T      # (column, robot)
+        X = np.repeat(np.asarray(x, dtype=float).reshape(1, -1), m, axis=0)
+        X[np.arange(m)[:, None], idx.T] += dl
+        F = (f or self.rhs)(t, X)
+        return np.transpose((F[:, idx] - f0[idx][None]) / dl[:, :, None], (1, 2, 0))   # (robot, row, column)
 
     def _observer_arnoldi(self, t: float, x: Arr, f0: Arr, eps: float, ox: Arr, k: int, h: float | None
                           ) -> NDArray[np.complex128]:
@@ -1055,6 +1075,11 @@ class System:
         (-1: never; X then holds the rejected trial state when it was not finite).
         """
         self._check_state(X, "System.run_adaptive")
+        if self.implicit:
+            from .rosenbrock import run_rosenbrock
+
+            ATOL = np.ascontiguousarray(np.broadcast_to(np.asarray(ATOL, float), (self.layout.size,)))
+            return run_rosenbrock(self, self.tableau, X, ST, RT, rbase, rlim, tstop, rtol, ATOL, hmax, hmin)
         if not self.adaptive:
             raise ValueError(f"System.run_adaptive: {self.tableau.name} is a fixed-step method; use System.run")
         if X.dtype != np.float64 or not X.flags.c_contiguous:

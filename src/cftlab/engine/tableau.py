@@ -16,8 +16,8 @@ from functools import cache
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ADAPTIVE", "TABLEAUX", "EmbeddedTableau", "Tableau", "fixed_tableau", "integrator_names", "n_steps",
-           "rkc", "stability_function", "stability_limit"]
+__all__ = ["ADAPTIVE", "LINEARLY_IMPLICIT", "TABLEAUX", "EmbeddedTableau", "RosenbrockTableau", "Tableau",
+           "fixed_tableau", "integrator_names", "n_steps", "rkc", "stability_function", "stability_limit"]
 
 
 @dataclass(frozen=True)
@@ -188,6 +188,79 @@ def _bs3() -> EmbeddedTableau:
 ADAPTIVE = {"dopri5": _dopri5(), "bs3": _bs3()}
 
 
+@dataclass(frozen=True)
+class RosenbrockTableau:
+    r"""A Rosenbrock-W method with an embedded solution (Hairer & Wanner, *Solving ODEs II*, §IV.7 and §IV.11).
+
+    In the published form, with a matrix :math:`W\approx\partial f/\partial x` and
+    :math:`\Gamma=(\gamma_{ij})`, :math:`\gamma_{ii}=\gamma`,
+
+    .. math::
+        (I-h\gamma W)k_i=hf\Big(t+c_ih,\;x+\sum_{j<i}\alpha_{ij}k_j\Big)+hW\sum_{j<i}\gamma_{ij}k_j,\qquad
+        x_{new}=x+\sum_ib_ik_i,\quad \hat x_{new}=x+\sum_i\hat b_ik_i.
+
+    A W-method keeps its order for *any* W, so W may be an approximation of the Jacobian (here: its
+    block-triangular difference approximation, :mod:`cftlab.engine.rosenbrock`). The stages are solved in
+    the variables :math:`u_i=\sum_j\gamma_{ij}k_j`, which avoid products with W:
+    :math:`(I/(h\gamma)-W)u_i=f(t+c_ih,\,x+\sum_{j<i}a_{ij}u_j)+\sum_{j<i}(C_{ij}/h)u_j` with
+    :math:`A=\alpha\Gamma^{-1}`, :math:`C=\mathrm{diag}(1/\gamma)-\Gamma^{-1}`, :math:`m=b^{\mathsf T}\Gamma^{-1}`
+    (``x_new = x + sum m_i u_i``) and :math:`e=(b-\hat b)^{\mathsf T}\Gamma^{-1}` (the error estimate). The
+    non-autonomous term :math:`\gamma_ih^2\partial f/\partial t` is left out (the time column of W is 0),
+    which a W-method allows.
+    """
+
+    name: str
+    gamma: float
+    alpha: NDArray[np.float64]      # (s, s) strictly lower
+    Gamma: NDArray[np.float64]      # (s, s) lower, gamma on the diagonal
+    b: NDArray[np.float64]
+    bhat: NDArray[np.float64]
+    order: int
+    error_order: int
+
+    @property
+    def stages(self) -> int:
+        return len(self.b)
+
+    @property
+    def c(self) -> NDArray[np.float64]:
+        return self.alpha.sum(axis=1)
+
+    @property
+    def transformed(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                                   NDArray[np.float64]]:
+        """``(A, C, m, e)`` of the u-form above."""
+        Gi = np.linalg.inv(self.Gamma)
+        return (self.alpha @ Gi, np.eye(self.stages) / self.gamma - Gi, self.b @ Gi, (self.b - self.bhat) @ Gi)
+
+    def stability(self, z: NDArray[np.complex128]) -> NDArray[np.complex128]:
+        r""":math:`R(z)=1+z\,b^{\mathsf T}(I-z(\alpha+\Gamma))^{-1}\mathbf 1` (W the exact Jacobian)."""
+        B = self.alpha + self.Gamma
+        one = np.ones(self.stages)
+        return np.array([1 + zz * (self.b @ np.linalg.solve(np.eye(self.stages) - zz * B, one)) for zz in z.ravel()]
+                        ).reshape(z.shape)
+
+
+def _ros34pw2() -> RosenbrockTableau:
+    """ROS34PW2 of Rang & Angermann (*BIT* 45, 2005, Table 4.2): 4 stages, order 3 with an embedded order-2
+    solution, a W-method, L-stable, stiffly accurate (``b`` is the last row of alpha + Gamma)."""
+    g = 4.3586652150845900e-01
+    al = np.zeros((4, 4))
+    al[1, 0] = 8.7173304301691801e-01
+    al[2, :2] = [8.4457060015369423e-01, -1.1299064236484185e-01]
+    al[3, :3] = [0.0, 0.0, 1.0]
+    G = np.eye(4) * g
+    G[1, 0] = -8.7173304301691801e-01
+    G[2, :2] = [-9.0338057013044082e-01, 5.4180672388095326e-02]
+    G[3, :3] = [2.4212380706095346e-01, -1.2232505839045147e+00, 5.4526025533510214e-01]
+    b = np.array([2.4212380706095346e-01, -1.2232505839045147e+00, 1.5452602553351020e+00, g])
+    bhat = np.array([3.7810903145819369e-01, -9.6042292212423178e-02, 0.5, 2.1793326075422950e-01])
+    return RosenbrockTableau("ros34pw2", g, al, G, b, bhat, 3, 2)
+
+
+LINEARLY_IMPLICIT = {"ros34pw2": _ros34pw2()}
+
+
 def fixed_tableau(name: str, damping: float | None = None) -> Tableau:
     r"""The fixed-step table ``name``; for ``rkcS`` with ``damping`` given, RKC with that damping
     :math:`\epsilon` (``simulation.damping``; None: the default 2/13)."""
@@ -207,6 +280,8 @@ def stability_limit(name: str, damping: float | None = None) -> float:
     r"""Largest :math:`|h\lambda|` on the negative real axis inside the method's stability region."""
     if name in ADAPTIVE:
         return ADAPTIVE[name].stability_limit
+    if name in LINEARLY_IMPLICIT:
+        return math.inf      # L-stable: the whole left half-plane
     return _fixed_limit(name, None if damping is None else float(damping))
 
 
@@ -221,13 +296,16 @@ def integrator_names() -> str:
     """The accepted ``simulation.integrator`` values, for messages."""
     plain = ", ".join(repr(k) for k in TABLEAUX if not k.startswith("rkc"))
     return (f"{plain}, 'rkc{RKC_STAGES[0]}'..'rkc{RKC_STAGES[-1]}' (fixed step) or "
-            f"{', '.join(repr(k) for k in ADAPTIVE)} (error-controlled)")
+            f"{', '.join(repr(k) for k in ADAPTIVE)} (error-controlled) or "
+            f"{', '.join(repr(k) for k in LINEARLY_IMPLICIT)} (error-controlled, linearly implicit: stiff problems)")
 
 
 def stability_function(name: str, z: complex | NDArray[np.complex128], damping: float | None = None
                        ) -> NDArray[np.complex128]:
     r""":math:`R(z)=1+z\,b^{\mathsf T}(I-zA)^{-1}\mathbf 1` of a method: a step of size h is stable for the mode
     :math:`\lambda` when :math:`|R(h\lambda)|\le1`."""
+    if name in LINEARLY_IMPLICIT:
+        return LINEARLY_IMPLICIT[name].stability(np.atleast_1d(np.asarray(z, dtype=complex)))
     if name in ADAPTIVE:
         t = ADAPTIVE[name]
         S = t.stages

@@ -1,0 +1,208 @@
+r"""The linearly implicit integrator: a Rosenbrock-W method under error control (docs/model.md §Integration).
+
+The closed loop's stiffness sits in each robot's local layer: the boundary layer's gain
+:math:`(\beta_i+\hat\varpi_i)/\epsilon_b` acts on :math:`\dot q_i` through :math:`M_i^{-1}` and the deadzone's slope,
+and :math:`\hat\varpi_i` grows with the integral of :math:`\|\hat s_i\|_1`, so from large initial errors
+(the fixed-time study's 10³, 10⁴) the fast mode reaches :math:`10^6`-:math:`10^7\,s^{-1}` and an explicit
+method crawls at :math:`h\sim10^{-7}`. The Jacobian is block lower-triangular (the observer states do not
+depend on any robot; robot i's local layer depends only on its own states and its estimates), so
+:math:`W` is built from finite differences exactly in that structure:
+
+* the observer columns: one perturbed evaluation per observer entry (all rows, so the coupling of every
+  robot to its estimates is kept);
+* the local blocks: column c of every robot's block at once (no robot's local layer sees another's),
+  :math:`2d+n_c` evaluations for any N (:meth:`cftlab.engine.assemble.System.local_jacobian`).
+
+A linear solve is then one dense LU of the observer block and one small solve per robot, by block forward
+substitution. The method is :data:`cftlab.engine.tableau.LINEARLY_IMPLICIT` ``["ros34pw2"]`` (order 3(2),
+L-stable). A W-method keeps its order with an approximate Jacobian, so W is kept for :data:`REUSE`
+accepted steps and rebuilt at once after a rejection and at every record time (measured on a magnitude-10⁴
+study sample over 1.5 s at rtol 1e-4: 1.3x faster than rebuilding every step, the same error against
+rtol 1e-6). Steps land exactly on the record times (no interpolation). The stepping loop is Python and
+every evaluation is the compiled closed loop; it suits the small networks of studies (the observer block is
+factored densely: at most :data:`MAX_OBSERVER` entries).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import lu_factor, lu_solve
+
+from .tableau import RosenbrockTableau
+
+Arr = NDArray[np.float64]
+
+MAX_OBSERVER = 600   # observer entries 3 N d factored densely per step (N d <= 200)
+REUSE = 4            # accepted steps before W is rebuilt (at once after a rejection): a W-method keeps its order
+
+
+class _W:
+    """The block-triangular difference Jacobian of one state and the factors of :math:`I/(h\\gamma) - W`."""
+
+    def __init__(self, system: Any, f: Any) -> None:
+        lay = system.layout
+        self.system, self.f = system, f
+        self.ox = np.arange(lay.oxi, lay.oc)
+        self.idx = system.local_index()             # (N, m) robot-major local entries
+        self.hg = -1.0
+        self.evaluations = 0
+
+    def build(self, t: float, x: Arr, f0: Arr) -> None:
+        ox, idx = self.ox, self.idx
+        eps = math.sqrt(np.finfo(float).eps) * np.maximum(1.0, np.abs(x))
+        X = np.repeat(x[None], ox.size, axis=0)
+        X[np.arange(ox.size), ox] += eps[ox]
+        Fo = (self.f(t, X) - f0[None]) / eps[ox][:, None]          # row j: column ox[j] of the Jacobian
+        self.Joo = Fo[:, ox].T.copy()
+        self.Jro = np.ascontiguousarray(Fo[:, idx].transpose(1, 2, 0))   # (N, m, no): robot rows, observer columns
+        self.Jl = self.system.local_jacobian(t, x, f0, eps[idx], f=self.f)
+        self.evaluations += ox.size + idx.shape[1]
+        self.hg = -1.0
+
+    def factor(self, hg: float) -> None:
+        if hg == self.hg:
+            return
+        self.hg = hg
+        self.lu = lu_factor(np.eye(self.ox.size) / hg - self.Joo, check_finite=False)
+        self.inv = np.linalg.inv(np.eye(self.idx.shape[1])[None] / hg - self.Jl)
+
+    def solve(self, r: Arr) -> Arr:
+        u = np.empty_like(r)
+        uo = lu_solve(self.lu, r[self.ox], check_finite=False)
+        u[self.ox] = uo
+        u[self.idx] = np.einsum("nij,nj->ni", self.inv, r[self.idx] + self.Jro @ uo)
+        return u
+
+
+def run_rosenbrock(system: Any, tab: RosenbrockTableau, X: Arr, ST: Arr, RT: Arr, rbase: int, rlim: int,
+                   tstop: float, rtol: float, ATOL: Arr, hmax: float, hmin: float
+                   ) -> tuple[NDArray[np.float32], NDArray[np.float32], Arr, Arr]:
+    """Advance ``X`` (B, n) in place with ``tab`` under error control; the contract of
+    :meth:`cftlab.engine.assemble.System.run_adaptive` (``ST`` columns, records ``RT[rbase:rlim]``, ``FAIL``).
+
+    The error is the RMS over the state of :math:`\\sum_ie_iu_i/(atol+rtol\\max(|x|,|x_{new}|))`; the step
+    controller is the PI rule of the explicit pairs with exponent 1/3. A non-finite trial is rejected and
+    retried at a quarter of the step; ``FAIL[b]`` is the time at which the step fell below ``hmin``.
+    """
+    from .assemble import SIGNALS
+
+    lay = system.layout
+    N, d = lay.n_robots, lay.dof
+    B, n = X.shape
+    nr = rlim - rbase
+    REC = np.zeros((nr, B, N, lay.n_rec), dtype=np.float32)
+    RSIG = np.zeros((nr, B, N, len(SIGNALS), d), dtype=np.float32)
+    RLEAD = np.zeros((nr, len(system.leaders), 3, d))
+    FAIL = np.full(B, -1.0)
+    k = system.kernel
+    consts = system._consts()
+    rows = max(3 * N * d, 2 * d + lay.nc) + 1
+    SIGb = np.zeros((rows, N, len(SIGNALS), d))
+    SG = np.zeros((N, len(SIGNALS), d))
+    G = np.zeros((len(system.leaders), 3, d))
+    DZ = np.empty(n)
+
+    def f(t: float, Y: Arr) -> Arr:
+        Y2 = np.ascontiguousarray(np.atleast_2d(Y))
+        DX = np.empty_like(Y2)
+        k.rhs_eval(float(t), Y2, DX, SIGb[:Y2.shape[0]], False, *consts)
+        return DX.reshape(np.shape(Y))
+
+    def record(r: int, b: int, t: float, x: Arr) -> None:
+        k.eval_range(0, N, float(t), x, DZ, SG, True, G, *consts)
+        k.record_one(r - rbase, b, x, SG, G, REC, RSIG, RLEAD, *consts[:5], consts[11])
+
+    A, C, m, e = tab.transformed
+    c, S = tab.c, tab.stages
+    kexp = 1.0 / (tab.error_order + 1)
+    nrt = len(RT)
+    for b in range(B):
+        x = X[b]
+        t, h, errold, r = float(ST[b, 0]), float(ST[b, 1]), float(ST[b, 2]), int(ST[b, 12])
+        if r >= rlim:
+            continue
+        W = _W(system, f)
+        f0 = f(t, x)
+        ST[b, 11] += 1
+        while r < rlim and r < nrt and RT[r] <= t * (1 + 1e-13):
+            record(r, b, t, x)
+            r += 1
+        W.build(t, x, f0)
+        age = 0          # accepted steps since W was built
+        rejected = False
+        while r < rlim and r < nrt:
+            h = min(h, hmax)
+            if not (h >= hmin):
+                FAIL[b] = t
+                break
+            hh, clipped = h, False
+            target = min(float(RT[r]), tstop)
+            if t + 1.0001 * hh >= target:
+                hh, clipped = target - t, True
+            if hh <= 0.0:   # the record time is t itself
+                record(r, b, t, x)
+                r += 1
+                continue
+            W.factor(hh * tab.gamma)
+            U = np.empty((S, n))
+            for i in range(S):
+                if i == 0:
+                    fi = f0
+                else:
+                    fi = f(t + c[i] * hh, x + A[i, :i] @ U[:i])
+                U[i] = W.solve(fi + (C[i, :i] @ U[:i]) / hh)
+            ST[b, 11] += S - 1
+            x1 = x + m @ U
+            with np.errstate(over="ignore", invalid="ignore"):
+                q = (e @ U) / (ATOL + rtol * np.maximum(np.abs(x), np.abs(x1)))
+                err = math.sqrt(float(np.mean(q * q)))
+            if not (err <= 1.0):
+                ST[b, 4] += 1
+                h = hh * (max(0.2, 0.9 * err ** (-kexp)) if math.isfinite(err) else 0.25)
+                rejected = True
+                if age:   # W is from an earlier state: rebuild it at x before retrying
+                    W.build(t, x, f0)
+                    age = 0
+                if h < hmin:
+                    FAIL[b] = t
+                    if not np.isfinite(x1).all():
+                        x[:] = x1
+                    break
+                continue
+            t += hh
+            x[:] = x1
+            if system.has_projection:
+                k.project_range(0, N, x, lay.oc, consts[15])
+            ST[b, 3] += 1
+            if not clipped:
+                ST[b, 5] = min(ST[b, 5], hh)
+                ST[b, 6] = max(ST[b, 6], hh)
+            fac = min(10.0, max(0.2, 0.9 * max(err, 1e-10) ** (-0.7 * kexp) * errold ** (0.4 * kexp)))
+            if rejected:
+                fac = min(fac, 1.0)
+            errold = max(err, 1e-4)
+            rejected = False
+            h = hh * fac if not clipped else (h if fac >= 1.0 else min(h, hh * fac))
+            recorded = False
+            if clipped and t >= target * (1 - 1e-13):
+                t = target
+                if target == RT[r]:
+                    record(r, b, t, x)
+                    r += 1
+                    recorded = True
+            if t >= tstop:
+                break
+            f0 = f(t, x)
+            ST[b, 11] += 1
+            age += 1
+            if age >= REUSE or recorded:   # W is rebuilt at every record time, where a call may end: the
+                #                            steps do not depend on how a run is split into calls
+                W.build(t, x, f0)
+                age = 0
+        ST[b, 11] += W.evaluations
+        ST[b, 0], ST[b, 1], ST[b, 2], ST[b, 12] = t, h, errold, r
+    return REC, RSIG, RLEAD, FAIL
