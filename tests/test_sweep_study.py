@@ -181,3 +181,20 @@ def test_truncated_sample_is_computed_again(short, tmp_path):
     info = run_sweep(short, 3, 0, out, batch=1, progress=False)
     assert info["computed"] == 1 and info["ok"] == 3
     assert len(rows(out)) == 3
+
+
+def test_fixed_time_study_default_integrator_at_a_stiff_magnitude(tmp_path):
+    """The default study integrator (ros34pw2, rtol 1e-4) at magnitude 10^3 on the constant-slope deadzone: no
+    divergence, the rtol/10 rerun, and the modified keys in study.json (regression check of the bookkeeping;
+    the settling times themselves are README's 15 s measurement)."""
+    out = tmp_path / "stiff"
+    r = runner.invoke(app, ["study", "fixed-time", "paper", "--samples", "1", "--k-min", "3", "--k-max", "3",
+                            "--families", "tracking", "--set", "simulation.t_end=0.2", "--set",
+                            "actuator.right=[1.0, 0.0, 0.0]", "--set", "actuator.left=[0.8, 0.0, 0.0]",
+                            "--out", str(out), "--no-progress"], env={"COLUMNS": "200"})
+    assert r.exit_code == 0, r.output
+    summary = json.loads((out / "study.json").read_text())
+    assert summary["integrator"] == "ros34pw2" and summary["rtol"] == 1e-4
+    assert summary["changes"] == ["actuator.left = [0.8, 0.0, 0.0]", "actuator.right = [1.0, 0.0, 0.0]"]
+    (p,) = summary["per_magnitude"]
+    assert p["diverged"] == 0 and p["convergence_max_change"] is not None
