@@ -285,12 +285,16 @@ def plot_study(study: dict[str, Any], out_png: str | Path | None = None):
             ax.scatter([r["magnitude"] for r in div], [t_end] * len(div), marker="x", color="r",
                        label=f"diverged ({len(div)}, drawn at t_end)")
         pm = [p for p in study["per_magnitude"] if p.get("family", "both") == fam]
-        x_text = 10 ** max(p["k"] for p in pm)   # labels at the right end, the legend sits at the left
+        kmin, kmax = min(p["k"] for p in pm), max(p["k"] for p in pm)
+        x_text = 10 ** (kmax + 0.25)   # labels right of the last magnitude (the legend sits at the left)
         for val, lab, ls in ((b["paper"]["T_e"], "$T_e$", ":"), (b["paper"]["T_f"], "$T_f$ (paper)", "-"),
                              (b["classical"]["T_f"], "$T_f$ (classical)", "-.")):
             ax.axhline(val, color="k", ls=ls, lw=1)
-            ax.text(x_text, val, f"{lab} ", va="bottom", ha="right", fontsize=8)
+            ax.text(x_text, val, lab, va="bottom", ha="left", fontsize=8)
         ax.set_xscale("log")
+        ax.set_xlim(10 ** (kmin - 0.4), 10 ** (kmax + 1.9))
+        ax.set_xticks([10.0 ** p["k"] for p in pm])   # the magnitudes run, not the labels' margin
+        ax.minorticks_off()
         ax.set_xlabel("initial error magnitude (rad, rad/s)")
         ax.set_title({"observer": "observer errors only", "tracking": "tracking errors only (exact estimates)",
                       "both": "observer and tracking errors"}.get(fam, fam), fontsize=10)
