@@ -14,9 +14,9 @@ recorded e(t) between the two (records every 0.01 s). The machine load is printe
 
     python benchmarks/bench_stiff.py [--k 4] [--t-end 10] [--rtol 1e-4] [--repeat 1] [--json out.json]
 
-Measured (2026-12-15, load 0.4-1.0, one repeat): 10 s: bs3 11,978,110 steps in 146.2 s, ros34pw2 50,163 steps in
-33.8 s (4.3x, 239x fewer steps), e(t) within 3.6 rad of |e| ~ 1e4. The first 5 s only (before the stiff stretch):
-bs3 289,689 steps in 3.4 s, ros34pw2 20,123 steps in 13.4 s (bs3 3.9x faster: its loop is compiled, ros34pw2's is
+Measured (2026-12-15, load 0.9-1.0, one repeat): 10 s: bs3 11,978,110 steps in 140.2 s, ros34pw2 49,872 steps in
+24.6 s (5.7x, 240x fewer steps), e(t) within 3.4 rad of |e| ~ 1e4. The first 5 s only (before the stiff stretch):
+bs3 289,689 steps in 3.4 s, ros34pw2 19,953 steps in 9.8 s (bs3 2.9x faster: its loop is compiled, ros34pw2's is
 Python around compiled evaluations).
 """
 

@@ -149,3 +149,43 @@ def test_ros34pw2_limits_and_rules_are_one_line_errors(tmp_path):
                                  str(tmp_path / "x")])
     assert r.exit_code == 2 and "'ros34pw2' (error-controlled, linearly implicit" in " ".join(r.output.split())
     assert not (tmp_path / "x").exists()
+
+
+def test_block_lu_solves_like_numpy():
+    """The integrator's LU with partial pivoting (engine/linalg.py) against numpy.linalg.solve, on random and on
+    pivoting-needing matrices (a zero leading entry)."""
+    import numba as nb
+
+    from cftlab.engine.linalg import lu_factor_inplace, lu_solve_inplace
+
+    @nb.njit
+    def solve(A, b):
+        LU, x, piv = A.copy(), b.copy(), np.empty(A.shape[0], dtype=np.int64)
+        lu_factor_inplace(LU, piv)
+        lu_solve_inplace(LU, piv, x)
+        return x
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 5, 25, 60):
+        A = rng.normal(size=(n, n)) + n * np.eye(n) * rng.choice([0.0, 1.0])
+        if n > 1:
+            A[0, 0] = 0.0
+        b = rng.normal(size=n)
+        np.testing.assert_allclose(solve(A, b), np.linalg.solve(A, b), rtol=1e-9, atol=1e-12)
+
+
+def test_a_settled_observer_stays_settled():
+    """Regression test of a measured failure: with tangent differences in the observer block (sig(Phi)^(1/2) is
+    not Lipschitz at 0), this observer-family study sample (magnitude 1e-2) had its settled observer error jump
+    from 1e-4 to 1.3e-2 at t = 4.03 s in one accepted step, so its observer time read 4.04 s instead of 0.02 s
+    (measured with the compiled block LU; with numpy's inverse the same sample happened to pass, a matter of
+    round-off). W now takes secants of one step's increment there (engine/rosenbrock.py)."""
+    from cftlab.metrics import observer_convergence_time
+    from cftlab.study import _initial
+
+    sc = cft.load_scenario("paper", {"simulation.integrator": "ros34pw2", "simulation.rtol": 1e-4,
+                                     "simulation.atol": 1e-6, "simulation.t_end": 4.5,
+                                     "actuator.right": [1.0, 0.0, 0.0], "actuator.left": [0.8, 0.0, 0.0]})
+    ds = cft.simulate(sc, 2440950710608614359, progress=False, initial=_initial(sc.build(), 0.01, "observer")).ds
+    assert observer_convergence_time(ds) <= 0.03
+    assert float(np.abs(ds["xtilde"].sel(time=slice(1.0, None))).max()) < 1e-3

@@ -1,7 +1,9 @@
-"""Small dense linear algebra for the kernels: d x d symmetric positive definite solves.
+"""Small dense linear algebra for the kernels: d x d symmetric positive definite solves, and the LU
+factorisation (partial pivoting) of the linearly implicit integrator's blocks.
 
 Written out here because the kernels call it once per robot and evaluation, where a LAPACK call
-(``np.linalg.solve``) would allocate and cost microseconds for d = 2..7.
+(``np.linalg.solve``) would allocate and cost microseconds for d = 2..7; the integrator factors N blocks of
+(2d + n_c)^2 per step, where one batched ``np.linalg.inv`` cost 190 us against a few for this loop.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ import math
 
 from .part import law
 
-__all__ = ["computed_torque", "solve_default", "spd_solve"]
+__all__ = ["computed_torque", "lu_factor_inplace", "lu_solve_inplace", "solve_default", "spd_solve"]
 
 
 @law
@@ -59,3 +61,54 @@ def computed_torque(M0, h0, v, out):
         for j in range(d):
             t += M0[k, j] * v[j]
         out[k] = t
+
+
+@law
+def lu_factor_inplace(A, piv):
+    """LU factorisation with partial pivoting of the square ``A``, in place (unit lower L below the diagonal, U on
+    and above it; row k was swapped with row ``piv[k]``). A zero pivot is left as is: the solve then gives inf or
+    NaN, which the integrator rejects."""
+    n = A.shape[0]
+    for k in range(n):
+        p = k
+        big = abs(A[k, k])
+        for r in range(k + 1, n):
+            if abs(A[r, k]) > big:
+                big = abs(A[r, k])
+                p = r
+        piv[k] = p
+        if p != k:
+            for c in range(n):
+                t = A[k, c]
+                A[k, c] = A[p, c]
+                A[p, c] = t
+        dk = A[k, k]
+        if dk != 0.0:
+            for r in range(k + 1, n):
+                f = A[r, k] / dk
+                A[r, k] = f
+                if f != 0.0:
+                    for c in range(k + 1, n):
+                        A[r, c] -= f * A[k, c]
+
+
+@law
+def lu_solve_inplace(A, piv, b):
+    """Solve with the factors of :func:`lu_factor_inplace`; ``b`` is overwritten by the solution."""
+    n = A.shape[0]
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            t = b[k]
+            b[k] = b[p]
+            b[p] = t
+    for r in range(n):
+        t = b[r]
+        for c in range(r):
+            t -= A[r, c] * b[c]
+        b[r] = t
+    for r in range(n - 1, -1, -1):
+        t = b[r]
+        for c in range(r + 1, n):
+            t -= A[r, c] * b[c]
+        b[r] = t / A[r, r]

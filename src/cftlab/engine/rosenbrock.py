@@ -28,10 +28,11 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numba as nb
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import lu_factor, lu_solve
 
+from .linalg import lu_factor_inplace, lu_solve_inplace
 from .tableau import RosenbrockTableau
 
 Arr = NDArray[np.float64]
@@ -51,31 +52,89 @@ class _W:
         self.hg = -1.0
         self.evaluations = 0
 
-    def build(self, t: float, x: Arr, f0: Arr) -> None:
+    def build(self, t: float, x: Arr, f0: Arr, h: float) -> None:
+        """W at (t, x) by differences ``sqrt(eps) max(1, |x_j|)``, and for the observer block (its rows of its
+        columns) at least one step's increment ``h |f_j|``: secants over what a step moves.
+
+        The observer's sig(Phi)^(1/2) is not Lipschitz at 0, and a tangent there made W far stiffer than any
+        step sees; the method then damped that component without the error estimate noticing, and a settled
+        observer's error jumped from 1e-4 to 1.3e-2 in one step (an observer-family study sample at 10^-2).
+        The robots' rows keep tangents, also in the observer columns (a second set of evaluations): their
+        stiff term is the smooth tanh layer, narrower than a step's increment, which a secant flattens
+        (measured on a 100x thinner layer: 25,675 steps with secants everywhere, 15,096 with secants in the
+        observer columns' robot rows too, 989 with tangents).
+        """
         ox, idx = self.ox, self.idx
+        no = ox.size
         eps = math.sqrt(np.finfo(float).eps) * np.maximum(1.0, np.abs(x))
-        X = np.repeat(x[None], ox.size, axis=0)
-        X[np.arange(ox.size), ox] += eps[ox]
-        Fo = (self.f(t, X) - f0[None]) / eps[ox][:, None]          # row j: column ox[j] of the Jacobian
-        self.Joo = Fo[:, ox].T.copy()
-        self.Jro = np.ascontiguousarray(Fo[:, idx].transpose(1, 2, 0))   # (N, m, no): robot rows, observer columns
+        sec = np.maximum(eps[ox], h * np.abs(f0[ox]))
+        X = np.repeat(x[None], 2 * no, axis=0)
+        X[np.arange(no), ox] += eps[ox]              # tangents: the robots' rows (their smooth tanh layer)
+        X[no + np.arange(no), ox] += sec             # secants: the observer's own rows
+        F = self.f(t, X) - f0[None]
+        self.Jro = np.ascontiguousarray((F[:no, idx] / eps[ox][:, None, None]).transpose(1, 2, 0))   # (N, m, no)
+        self.Joo = (F[no:, ox] / sec[:, None]).T.copy()
         self.Jl = self.system.local_jacobian(t, x, f0, eps[idx], f=self.f)
-        self.evaluations += ox.size + idx.shape[1]
+        self.evaluations += 2 * no + idx.shape[1]
         self.hg = -1.0
 
     def factor(self, hg: float) -> None:
         if hg == self.hg:
             return
         self.hg = hg
-        self.lu = lu_factor(np.eye(self.ox.size) / hg - self.Joo, check_finite=False)
-        self.inv = np.linalg.inv(np.eye(self.idx.shape[1])[None] / hg - self.Jl)
+        if not hasattr(self, "LUo"):
+            no, (N, m) = self.ox.size, self.idx.shape
+            self.LUo, self.pivo = np.empty((no, no)), np.empty(no, dtype=np.int64)
+            self.LUl, self.pivl = np.empty((N, m, m)), np.empty((N, m), dtype=np.int64)
+        _factor(self.Joo, self.Jl, hg, self.LUo, self.pivo, self.LUl, self.pivl)
 
     def solve(self, r: Arr) -> Arr:
         u = np.empty_like(r)
-        uo = lu_solve(self.lu, r[self.ox], check_finite=False)
-        u[self.ox] = uo
-        u[self.idx] = np.einsum("nij,nj->ni", self.inv, r[self.idx] + self.Jro @ uo)
+        _solve(self.LUo, self.pivo, self.LUl, self.pivl, self.Jro, self.ox, self.idx, r, u)
         return u
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _factor(Joo, Jl, hg, LUo, pivo, LUl, pivl):   # pragma: no cover - compiled
+    """LU factors of I/(h gamma) - W_obs and of every robot's I/(h gamma) - W_i."""
+    g = 1.0 / hg
+    no = Joo.shape[0]
+    for a in range(no):
+        for c in range(no):
+            LUo[a, c] = -Joo[a, c]
+        LUo[a, a] += g
+    lu_factor_inplace(LUo, pivo)
+    m = Jl.shape[1]
+    for i in range(Jl.shape[0]):
+        for a in range(m):
+            for c in range(m):
+                LUl[i, a, c] = -Jl[i, a, c]
+            LUl[i, a, a] += g
+        lu_factor_inplace(LUl[i], pivl[i])
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _solve(LUo, pivo, LUl, pivl, Jro, ox, idx, r, u):   # pragma: no cover - compiled
+    """(I/(h gamma) - W) u = r by block forward substitution: the observer block, then each robot's block with
+    its right-hand side corrected by the observer coupling W_ro u_obs."""
+    no = ox.shape[0]
+    uo = np.empty(no)
+    for a in range(no):
+        uo[a] = r[ox[a]]
+    lu_solve_inplace(LUo, pivo, uo)
+    for a in range(no):
+        u[ox[a]] = uo[a]
+    N, m = idx.shape
+    v = np.empty(m)
+    for i in range(N):
+        for a in range(m):
+            t = r[idx[i, a]]
+            for c in range(no):
+                t += Jro[i, a, c] * uo[c]
+            v[a] = t
+        lu_solve_inplace(LUl[i], pivl[i], v)
+        for a in range(m):
+            u[idx[i, a]] = v[a]
 
 
 def run_rosenbrock(system: Any, tab: RosenbrockTableau, X: Arr, ST: Arr, RT: Arr, rbase: int, rlim: int,
@@ -100,7 +159,7 @@ def run_rosenbrock(system: Any, tab: RosenbrockTableau, X: Arr, ST: Arr, RT: Arr
     FAIL = np.full(B, -1.0)
     k = system.kernel
     consts = system._consts()
-    rows = max(3 * N * d, 2 * d + lay.nc) + 1
+    rows = max(6 * N * d, 2 * d + lay.nc) + 1   # the largest batch: both sets of observer columns
     SIGb = np.zeros((rows, N, len(SIGNALS), d))
     SG = np.zeros((N, len(SIGNALS), d))
     G = np.zeros((len(system.leaders), 3, d))
@@ -131,7 +190,7 @@ def run_rosenbrock(system: Any, tab: RosenbrockTableau, X: Arr, ST: Arr, RT: Arr
         while r < rlim and r < nrt and RT[r] <= t * (1 + 1e-13):
             record(r, b, t, x)
             r += 1
-        W.build(t, x, f0)
+        W.build(t, x, f0, h)
         age = 0          # accepted steps since W was built
         rejected = False
         while r < rlim and r < nrt:
@@ -165,7 +224,7 @@ def run_rosenbrock(system: Any, tab: RosenbrockTableau, X: Arr, ST: Arr, RT: Arr
                 h = hh * (max(0.2, 0.9 * err ** (-kexp)) if math.isfinite(err) else 0.25)
                 rejected = True
                 if age:   # W is from an earlier state: rebuild it at x before retrying
-                    W.build(t, x, f0)
+                    W.build(t, x, f0, h)
                     age = 0
                 if h < hmin:
                     FAIL[b] = t
@@ -201,7 +260,7 @@ def run_rosenbrock(system: Any, tab: RosenbrockTableau, X: Arr, ST: Arr, RT: Arr
             age += 1
             if age >= REUSE or recorded:   # W is rebuilt at every record time, where a call may end: the
                 #                            steps do not depend on how a run is split into calls
-                W.build(t, x, f0)
+                W.build(t, x, f0, h)
                 age = 0
         ST[b, 11] += W.evaluations
         ST[b, 0], ST[b, 1], ST[b, 2], ST[b, 12] = t, h, errold, r
