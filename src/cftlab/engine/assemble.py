@@ -33,7 +33,15 @@ from numpy.typing import NDArray
 
 from ..errors import ConfigError, SimulationDiverged
 from .linalg import solve_default
-from .tableau import ADAPTIVE, LINEARLY_IMPLICIT, TABLEAUX, fixed_tableau, integrator_names
+from .tableau import (
+    ADAPTIVE,
+    LINEARLY_IMPLICIT,
+    TABLEAUX,
+    fixed_tableau,
+    integrator_names,
+    step_accepted,
+    step_rejected,
+)
 
 __all__ = ["ADAPTIVE_STATE", "ROBOTS_MODE_MIN", "SIGNALS", "StateLayout", "System"]
 
@@ -270,10 +278,7 @@ while r < rlim and r < nrt:
     err = math.sqrt(acc / n)
     if not (err <= 1.0):
         ST[b, 4] += 1
-        if math.isfinite(err):
-            h *= max(0.2, 0.9 * err ** (-kexp))
-        else:
-            h *= 0.25
+        h *= step_rejected(err, kexp)
         rejected = True
         if h < hmin:
             FAIL[b] = t
@@ -340,10 +345,7 @@ while r < rlim and r < nrt:
         ST[b, 5] = h
     if h > ST[b, 6]:
         ST[b, 6] = h
-    fac = 0.9 * max(err, 1e-10) ** (-0.7 * kexp) * errold ** (0.4 * kexp)
-    fac = min(10.0, max(0.2, fac))
-    if rejected:
-        fac = min(fac, 1.0)
+    fac = step_accepted(err, errold, kexp, rejected)
     errold = max(err, 1e-4)
     rejected = False
     if t >= tstop:
@@ -659,6 +661,8 @@ class System:
             "act_law": type(self.actuator).laws["actuate"],
             "dist_law": type(self.disturbance).laws["disturb"],
             "true_solve": pl.get("solve", solve_default),
+            "step_rejected": step_rejected,
+            "step_accepted": step_accepted,
         }
         for m, laws in (("true", pl), ("nom", nl)):
             for k in ("mass", "bias", "coriolis", "gravity"):

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .linalg import lu_factor_inplace, lu_solve_inplace
-from .tableau import RosenbrockTableau
+from .tableau import RosenbrockTableau, step_accepted, step_rejected
 
 Arr = NDArray[np.float64]
 
@@ -51,6 +51,9 @@ class _W:
         self.idx = system.local_index()             # (N, m) robot-major local entries
         self.hg = -1.0
         self.evaluations = 0
+        no, (N, m) = self.ox.size, self.idx.shape
+        self.LUo, self.pivo = np.empty((no, no)), np.empty(no, dtype=np.int64)
+        self.LUl, self.pivl = np.empty((N, m, m)), np.empty((N, m), dtype=np.int64)
 
     def build(self, t: float, x: Arr, f0: Arr, h: float) -> None:
         """W at (t, x) by differences ``sqrt(eps) max(1, |x_j|)``, and for the observer block (its rows of its
@@ -82,10 +85,6 @@ class _W:
         if hg == self.hg:
             return
         self.hg = hg
-        if not hasattr(self, "LUo"):
-            no, (N, m) = self.ox.size, self.idx.shape
-            self.LUo, self.pivo = np.empty((no, no)), np.empty(no, dtype=np.int64)
-            self.LUl, self.pivl = np.empty((N, m, m)), np.empty((N, m), dtype=np.int64)
         _factor(self.Joo, self.Jl, hg, self.LUo, self.pivo, self.LUl, self.pivl)
 
     def solve(self, r: Arr) -> Arr:
@@ -221,7 +220,7 @@ def run_rosenbrock(system: Any, tab: RosenbrockTableau, X: Arr, ST: Arr, RT: Arr
                 err = math.sqrt(float(np.mean(q * q)))
             if not (err <= 1.0):
                 ST[b, 4] += 1
-                h = hh * (max(0.2, 0.9 * err ** (-kexp)) if math.isfinite(err) else 0.25)
+                h = hh * step_rejected(err, kexp)
                 rejected = True
                 if age:   # W is from an earlier state: rebuild it at x before retrying
                     W.build(t, x, f0, h)
@@ -240,9 +239,7 @@ def run_rosenbrock(system: Any, tab: RosenbrockTableau, X: Arr, ST: Arr, RT: Arr
             if not clipped:
                 ST[b, 5] = min(ST[b, 5], hh)
                 ST[b, 6] = max(ST[b, 6], hh)
-            fac = min(10.0, max(0.2, 0.9 * max(err, 1e-10) ** (-0.7 * kexp) * errold ** (0.4 * kexp)))
-            if rejected:
-                fac = min(fac, 1.0)
+            fac = step_accepted(err, errold, kexp, rejected)
             errold = max(err, 1e-4)
             rejected = False
             h = hh * fac if not clipped else (h if fac >= 1.0 else min(h, hh * fac))

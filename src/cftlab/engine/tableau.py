@@ -16,8 +16,11 @@ from functools import cache
 import numpy as np
 from numpy.typing import NDArray
 
+from .part import law
+
 __all__ = ["ADAPTIVE", "LINEARLY_IMPLICIT", "TABLEAUX", "EmbeddedTableau", "RosenbrockTableau", "Tableau",
-           "fixed_tableau", "integrator_names", "n_steps", "rkc", "stability_function", "stability_limit"]
+           "fixed_tableau", "integrator_names", "n_steps", "rkc", "stability_function", "stability_limit",
+           "step_accepted", "step_rejected"]
 
 
 @dataclass(frozen=True)
@@ -186,6 +189,27 @@ def _bs3() -> EmbeddedTableau:
 
 
 ADAPTIVE = {"dopri5": _dopri5(), "bs3": _bs3()}
+
+
+@law
+def step_rejected(err, kexp):
+    r"""Step factor after a rejected trial with error ``err`` (> 1 or not finite):
+    :math:`\max(0.2, 0.9\,err^{-k})`, or 1/4 for a non-finite trial (k = 1 / (embedded order + 1))."""
+    if math.isfinite(err):
+        return max(0.2, 0.9 * err ** (-kexp))
+    return 0.25
+
+
+@law
+def step_accepted(err, errold, kexp, rejected):
+    r"""Step factor after an accepted step, the PI controller of Hairer & Wanner (*Solving ODEs II*, §IV.2):
+    :math:`\min(10, \max(0.2, 0.9\,err^{-0.7k}\,err_{old}^{0.4k}))`, not above 1 right after a rejection.
+    Shared by the explicit pairs' kernel loop and the linearly implicit driver."""
+    fac = 0.9 * max(err, 1e-10) ** (-0.7 * kexp) * errold ** (0.4 * kexp)
+    fac = min(10.0, max(0.2, fac))
+    if rejected:
+        fac = min(fac, 1.0)
+    return fac
 
 
 @dataclass(frozen=True)
