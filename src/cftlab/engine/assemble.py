@@ -51,22 +51,32 @@ ROBOTS_MODE_MIN = 5000   # single samples of at least this many robots split the
 Arr = NDArray[np.float64]
 SIGNALS = ("s", "e_hat", "ed_hat", "tau", "tau1", "tau2", "psi", "F", "eps", "e", "ed", "xtilde", "vtilde", "atilde")
 
-_ROBOT = """\
-ci = cl[i]
-@LANES@
+# The observer layer's rows of robot i (eq. (7)) from the stage state Y (it reads no robot state)
+_OBS_ROBOT = """\
 bx = oxi + i * 3 * D
-for k in range(D):
-    q[k] = Y[oq + i * D + k]
-    qd[k] = Y[oqd + i * D + k]
-@EVENTS_AT@
+ci = cl[i]
+for c in range(3 * D):
+    PHI[c] = 0.0
+for p_ in range(indptr[i], indptr[i + 1]):
+    jb = oxi + indices[p_] * 3 * D
+    for c in range(3 * D):
+        PHI[c] += ldata[p_] * Y[jb + c]
 for r_ in range(3):
     for k in range(D):
-        acc = 0.0
-        for p_ in range(indptr[i], indptr[i + 1]):
-            acc += ldata[p_] * Y[oxi + indices[p_] * 3 * D + r_ * D + k]
-        acc += bpin[i] * (Y[bx + r_ * D + k] - G[ci, r_, k])
+        acc = PHI[r_ * D + k] + bpin[i] * (Y[bx + r_ * D + k] - G[ci, r_, k])
         nxt = Y[bx + (r_ + 1) * D + k] if r_ < 2 else 0.0
         DY[bx + r_ * D + k] = obs_law(PO, r_, nxt, acc)
+"""
+
+# The local layer of robot i: its own state (q, qd, controller) from YL at offsets lq, lqd, lc as robot iQ (the
+# full state and i in a whole-network evaluation; a block's stack copy and the lane in the layered step loop),
+# the observer's estimates from Y; derivatives into DL, signals into SG when wsig
+_LOCAL_ROBOT = """\
+bx = oxi + i * 3 * D
+for k in range(D):
+    q[k] = YL[lq + iQ * D + k]
+    qd[k] = YL[lqd + iQ * D + k]
+@EVENTS_AT@
 for k in range(D):
     xh[k] = Y[bx + k]
     vh[k] = Y[bx + D + k]
@@ -77,19 +87,19 @@ nom_mass(PN, i, qm, M0)
 true_mass(PT, i, q, M)
 @TRUE_BIAS@
 for j in range(NC):
-    cst[j] = Y[oc + i * NC + j]
+    cst[j] = YL[lc + iQ * NC + j]
 @LANE_COPY@
 ctrl_law(PC, i, ts, qm, qdm, e, ed, ah, M0, hn, cst, dcs, tau1, tau2, s, nn, work)
 for j in range(NC):
-    DY[oc + i * NC + j] = dcs[j]
+    DL[lc + iQ * NC + j] = dcs[j]
 for k in range(D):
     psi[k] = act_law(PA, tau1[k] + tau2[k])
     @FAULT@
     rh[k] = psi[k] - ht[k] - dist[k]
 true_solve(PT, i, M, rh, qdd)
 for k in range(D):
-    DY[oq + i * D + k] = qd[k]
-    DY[oqd + i * D + k] = qdd[k]
+    DL[lq + iQ * D + k] = qd[k]
+    DL[lqd + iQ * D + k] = qdd[k]
 if wsig:
     for k in range(D):
         tau = tau1[k] + tau2[k]
@@ -112,11 +122,16 @@ if wsig:
         SG[i, 13, k] = ah[k] - G[ci, 2, k]
 """
 
+# Robot i of a whole-network evaluation at (ts, Y) into DY (the right-hand side, the adaptive pairs, records)
+_ROBOT = ("ci = cl[i]\n@LANES@\n" + _OBS_ROBOT + "YL = Y\nDL = DY\nlq = oq\nlqd = oqd\nlc = oc\niQ = i\n"
+          + _LOCAL_ROBOT)
+
 # e_hat = q_m - r_i - x_hat and its derivative (docs/model.md §5), written once: per robot in the robot block, or
 # for a block of LANES robots before it when the controller has a lane law (see _LANES)
 _E_HAT = "{e} = {qm} - off[{i}, k] - {xh}\n{ed} = {qdm} - {vh}"
 
 LANES = 8   # robots per block of a controller's lane law (its loop over LANES * d entries vectorises)
+LOCAL_BLOCK = 32   # robots per block of the layered step loop (a multiple of LANES)
 
 # At the first robot of every block of LANES robots: e_hat of the block into EB/EDB, then the controller's lane
 # law; l_ is the robot's lane. Every robot loop sets inext = -1 and ihi = its end before it starts.
@@ -151,8 +166,8 @@ def _bias(robot: Any, m: str) -> str:
     return (_BIAS_LAW if robot.has_bias_law() else _BIAS_CORIOLIS).format(m=m, P=P, h=h, C=C, q=q, qd=qd)
 
 
-_OBS_SUM = "acc += ldata[p_] * Y[oxi + indices[p_] * 3 * D + r_ * D + k]"
-_OBS_PIN = "acc += bpin[i] * (Y[bx + r_ * D + k] - G[ci, r_, k])"
+_OBS_SUM = "PHI[c] += ldata[p_] * Y[jb + c]"
+_OBS_PIN = "acc = PHI[r_ * D + k] + bpin[i] * (Y[bx + r_ * D + k] - G[ci, r_, k])"
 
 
 def _robot_source(robot: str, ev: Any) -> str:
@@ -163,9 +178,9 @@ def _robot_source(robot: str, ev: Any) -> str:
     costs a few branches. Without events the hooks vanish and the kernel is the event-free one."""
     if ev is None or not ev.any:
         return _expand(_expand(robot, "EVENTS_AT", "qm = q\nqdm = qd"), "FAULT", "pass")
-    robot = robot.replace(_OBS_SUM, "acc += LD[p_] * (Y[oxi + indices[p_] * 3 * D + r_ * D + k] if (not net or "
-                          "indices[p_] == i) else ENB[b, p_, r_ * D + k])")
-    robot = robot.replace(_OBS_PIN, "acc += BP[i] * (Y[bx + r_ * D + k] - G[ci, r_, k])")
+    robot = robot.replace(_OBS_SUM, "PHI[c] += LD[p_] * (Y[jb + c] if (not net or indices[p_] == i) else "
+                          "ENB[b, p_, c])")
+    robot = robot.replace(_OBS_PIN, "acc = PHI[r_ * D + k] + BP[i] * (Y[bx + r_ * D + k] - G[ci, r_, k])")
     at = ("if noisy:\n    for k in range(D):\n        qn[k] = EQM[b, i, k]\n        qdn[k] = EQM[b, i, D + k]\n"
           "    qm = qn\n    qdm = qdn\nelse:\n    qm = q\n    qdm = qd")
     fault = "if act:\n    psi[k] = actuate_fault(AE, AB, AS, AV, iv, i, k, psi[k])"
@@ -187,32 +202,30 @@ ENB = PE.nb
 EQM = PE.qm"""
 
 
+# The fixed-step loop, layer by layer (docs/design.md "Stepping the hierarchy"). The observer layer reads no
+# robot state and a robot's local layer reads only its own state and its own observer's estimates, so one
+# explicit step is: the observer through every stage (stage states kept in YS), then each block of LANES
+# robots through every stage with its local state on the stack, then the observer's update. Per entry the
+# arithmetic is that of a whole-state stage loop, in the same order: the results are bit-identical to it.
 _STEPS = """\
 r0 = (k0 + stride - 1) // stride
 FAIL[b] = -1
 for kk in range(k0, k1):
     t0 = kk * h
     @STEP_START@
-    for st in range(S):
-        ts = t0 + Cc[st] * h
-        if st > 0:
-            combine_range(0, n, x, KS, Yb, st, hA)
-        Y = x if st == 0 else Yb
-        leaders_at(PL, ts, G)
-        dist_law(PD, ts, dist)
-        wsig = st == 0 and (kk % stride) == 0
-        DY = KS[st]
-        for i in range(N):
-            @ROBOT@
-        if wsig:
-            r = kk // stride - r0
-            @RECORD@
-    bad = update_range(0, n, x, KS, hB)
+    want = (kk % stride) == 0
+    r = kk // stride - r0
+    @OBS_STAGES@
+    bad = obad
+    lo = 0
+    hi = N
+    @LOCAL_PASS@
+    if want:
+        G = GS[0]
+        @RECORD_LEAD@
     if bad != 0.0 or not math.isfinite(bad):
         FAIL[b] = kk + 1
         break
-    for i in range(N):
-        @PROJECT@
     @STEP_END@
 if FAIL[b] < 0 and final and k1 % stride == 0:
     ts = k1 * h
@@ -225,6 +238,71 @@ if FAIL[b] < 0 and final and k1 % stride == 0:
         @ROBOT@
     r = k1 // stride - r0
     @RECORD@
+"""
+
+# The observer layer of step kk through every stage, then its update: its stage states into YS (stage 0: a copy
+# of x's), the leaders and disturbances of each stage into GS, DS; obad is non-zero or NaN if an entry of the
+# update is not finite
+_OBS_STAGES = """\
+for j in range(oxi, oxi + 3 * N * D):
+    YS[0, j] = x[j]
+for st in range(S):
+    ts = t0 + Cc[st] * h
+    G = GS[st]
+    dist = DS[st]
+    leaders_at(PL, ts, G)
+    dist_law(PD, ts, dist)
+    if st > 0:
+        combine_range(oxi, oxi + 3 * N * D, x, KS, YS[st], st, hA)
+    Y = YS[st]
+    DY = KS[st]
+    @GATHER@
+    for i in range(N):
+        @OBS_ROBOT@
+obad = update_range(oxi, oxi + 3 * N * D, x, KS, hB)
+"""
+
+# Robots lo..hi-1 through every stage of step kk, LANES at a time: the block's stage state YB = x + sum_p hA[st, p]
+# KB[p] (q, qd, controller: three contiguous segments of x), its derivatives into KB[st]; then its record (at
+# t0, before the update), its update and its projection
+_LOCAL_PASS = """\
+YB = KB[S]
+YL = YB
+lq = 0
+lqd = LB * D
+lc = 2 * LB * D
+for i0 in range(lo, hi, LB):
+    nb = min(LB, hi - i0)
+    for st in range(S):
+        ts = t0 + Cc[st] * h
+        G = GS[st]
+        dist = DS[st]
+        Y = YS[st]
+        wsig = want and st == 0
+        combine_seg(x, oq + i0 * D, KB, YB, lq, nb * D, st, hA)
+        combine_seg(x, oqd + i0 * D, KB, YB, lqd, nb * D, st, hA)
+        combine_seg(x, oc + i0 * NC, KB, YB, lc, nb * NC, st, hA)
+        DL = KB[st]
+        @EVENTS_LOCAL@
+        for j0 in range(0, nb, LANES):
+            nl = min(LANES, nb - j0)
+            @LANES_BLOCK@
+            for l_ in range(nl):
+                iQ = j0 + l_
+                i = i0 + iQ
+                ci = cl[i]
+                @LOCAL_ROBOT@
+    if want:
+        Y = x
+        YX = YS[0]
+        for i in range(i0, i0 + nb):
+            @RECORD_ROBOT@
+    bb = (update_seg(x, oq + i0 * D, KB, lq, nb * D, hB) + update_seg(x, oqd + i0 * D, KB, lqd, nb * D, hB)
+          + update_seg(x, oc + i0 * NC, KB, lc, nb * NC, hB))
+    bad += bb
+    if bb == 0.0:
+        for i in range(i0, i0 + nb):
+            @PROJECT@
 """
 
 # Integration state of a sample between calls of run_adaptive (columns of ST)
@@ -381,17 +459,21 @@ r = r - rbase
 r = r_ + 1
 """
 
-_RECORD = """\
-for i in range(N):
+# The record of robot i of sample b as point r from the state Y (its observer's entries from YX) and the signals SG
+_RECORD_ROBOT = """\
+for k in range(D):
+    REC[r, b, i, k] = Y[oq + i * D + k]
+    REC[r, b, i, D + k] = Y[oqd + i * D + k]
+for k in range(3 * D):
+    REC[r, b, i, 2 * D + k] = YX[oxi + i * 3 * D + k]
+@REC_CTRL@
+for g in range(NSIG):
     for k in range(D):
-        REC[r, b, i, k] = Y[oq + i * D + k]
-        REC[r, b, i, D + k] = Y[oqd + i * D + k]
-    for k in range(3 * D):
-        REC[r, b, i, 2 * D + k] = Y[oxi + i * 3 * D + k]
-    @REC_CTRL@
-    for g in range(NSIG):
-        for k in range(D):
-            RSIG[r, b, i, g, k] = SG[i, g, k]
+        RSIG[r, b, i, g, k] = SG[i, g, k]
+"""
+
+# and of the leaders G (sample 0 only: they are the same for every sample)
+_RECORD_LEAD = """\
 if b == 0:
     for kq in range(K):
         for rr in range(3):
@@ -399,12 +481,15 @@ if b == 0:
                 RLEAD[r, kq, rr, k] = G[kq, rr, k]
 """
 
+_RECORD = "YX = Y\nfor i in range(N):\n    @RECORD_ROBOT@\n" + _RECORD_LEAD
+
 # Per-robot scratch of every loop, on the stack (engine/stack.py): D-vectors, D x D matrices, the controller's
 # state, derivative and work arrays
 _SCRATCH = "\n".join([*(f"{v} = stack_array(D, 0)" for v in ("q", "qd", "qn", "qdn", "xh", "vh", "ah", "e", "ed", "hn",
                                                               "ht", "tau1", "tau2", "s", "nn", "psi", "rh", "qdd")),
                       *(f"{v} = stack_array(D, D)" for v in ("M0", "C0", "M", "C")),
-                      "cst = stack_array(@NC1@, 0)", "dcs = stack_array(@NC1@, 0)", "work = stack_array(@NW1@, 0)"])
+                      "cst = stack_array(@NC1@, 0)", "dcs = stack_array(@NC1@, 0)", "work = stack_array(@NW1@, 0)",
+                      "PHI = stack_array(@D3@, 0)"])
 
 
 _LANE_SCRATCH = "\nEB = stack_array(@LD@, 0)\nEDB = stack_array(@LD@, 0)\nPB = stack_array(@NLV@, @LD@)"
@@ -705,6 +790,19 @@ class System:
         robot = _expand(robot, "E_HAT", "e[k] = EB[l_ * D + k]\ned[k] = EDB[l_ * D + k]")
         return _expand(_expand(robot, "LANES", _expand(_LANES, "E_HAT_LANE", lane)), "LANE_COPY", copy)
 
+    def _lanes_block(self, ev: Any) -> str:
+        """The lane law of a block of the layered step loop (its robots i0..i0+nb-1, local state in YL at lq, lqd
+        as robots 0..nb-1, the observer's stage state in Y); "pass" for a controller without one."""
+        if not self.has_lanes:
+            return "pass"
+        qm, qdm = "YL[lq + (j0 + l_) * D + k]", "YL[lqd + (j0 + l_) * D + k]"
+        if ev is not None and ev.any:
+            qm, qdm = f"(EQM[b, ii, k] if noisy else {qm})", f"(EQM[b, ii, D + k] if noisy else {qdm})"
+        lane = _E_HAT.format(e="EB[l_ * D + k]", ed="EDB[l_ * D + k]", qm=qm, qdm=qdm, i="ii",
+                             xh="Y[oxi + ii * 3 * D + k]", vh="Y[oxi + ii * 3 * D + D + k]")
+        return _expand("for l_ in range(nl):\n    ii = i0 + j0 + l_\n    for k in range(D):\n        @E_HAT_LANE@\n"
+                       "ctrl_lanes(PC, EB, EDB, PB, nl * D)", "E_HAT_LANE", lane)
+
     @property
     def has_projection(self) -> bool:
         """True when the controller projects its state back onto a set after every step (law ``project``)."""
@@ -726,48 +824,65 @@ class System:
             else:
                 rec_ctrl.append(f"acc = 0.0\nfor j in range({b.size}):\n    v = Y[{base} + j]\n    acc += v * v\n"
                                 f"REC[r, b, i, {pos}] = math.sqrt(acc)")
-        record = _expand(_RECORD, "REC_CTRL", "\n".join(rec_ctrl) or "pass")
-        robot = _expand(_expand(_ROBOT, "NOM_BIAS", _bias(self.nominal, "nom")), "TRUE_BIAS", _bias(self.plant, "true"))
+        record_robot = _expand(_RECORD_ROBOT, "REC_CTRL", "\n".join(rec_ctrl) or "pass")
+        record = _expand(_RECORD, "RECORD_ROBOT", record_robot)
         ev = self.events
-        robot = self._lane_source(robot, ev)
-        robot = _robot_source(robot, ev)
+        events = ev is not None and ev.any
+
+        def laws(text: str) -> str:   # the bias forces, e_hat and the lanes, the events' hooks
+            text = _expand(text, "NOM_BIAS", _bias(self.nominal, "nom"))
+            text = _expand(text, "TRUE_BIAS", _bias(self.plant, "true"))
+            return _robot_source(self._lane_source(text, ev), ev)
+
+        robot = laws(_ROBOT)
+        proj = self.has_projection
+        project = "ctrl_project(PC, i, x, oc + i * NC)" if proj else "pass"
+        gather = "if net:\n    gather(PE, b, iv, ts, Y, oxi, indptr, indices, N, 3 * D)" if events else "pass"
+        obs_stages = _expand(_expand(_OBS_STAGES, "OBS_ROBOT", _robot_source(_OBS_ROBOT, ev)), "GATHER", gather)
+        local = _expand(_LOCAL_PASS, "LOCAL_ROBOT", laws(_LOCAL_ROBOT))
+        local = _expand(_expand(local, "LANES_BLOCK", self._lanes_block(ev)), "EVENTS_LOCAL",
+                        _EVENTS_STAGE + "\nif noisy:\n    "
+                        "measure(PE, b, iv, ts, YL, lq, lqd, i0, i0 + nb, i0, D)" if events else "pass")
+        local = _expand(_expand(local, "RECORD_ROBOT", record_robot), "PROJECT", project)
         start, end = "pass", "pass"
-        if ev is not None and ev.any:   # the delay line and the packets (no-ops without delay or loss)
+        if events:   # the delay line and the packets (no-ops without delay or loss)
             start = ("if kk == 0:\n    remember(PE, b, 0, x, oxi, N * 3 * D)\n"
                      "deliver(PE, b, kk, t0, x, oxi, indptr, indices, N)")
             end = "remember(PE, b, kk + 1, x, oxi, N * 3 * D)"
         steps = _expand(_expand(_STEPS, "STEP_START", start), "STEP_END", end)
-        steps = _expand(_expand(steps, "ROBOT", robot), "RECORD", record)
+        steps = _expand(_expand(steps, "OBS_STAGES", obs_stages), "LOCAL_PASS", local)
+        steps = _expand(_expand(_expand(steps, "ROBOT", robot), "RECORD", record), "RECORD_LEAD", _RECORD_LEAD)
         calls = "\n".join(f"    leader_{j}(PL[{j}], t, G)" for j in range(len(self.leaders.laws())))
         work = int(getattr(self.controller, "work_size", d))
         src = tmpl.replace("@PARTS@", parts).replace("@D@", str(d)).replace("@NC@", str(lay.nc))
         src = src.replace("@NW@", str(work)).replace("@NRS@", str(lay.n_rec)).replace("@LANES@", str(LANES))
+        src = src.replace("@NLB@", str(LOCAL_BLOCK * (2 * d + lay.nc))).replace("@LB@", str(LOCAL_BLOCK))
         src = _expand(src, "LEADER_CALLS", calls)
         src = _expand(src, "STEPS", steps)
         src = _expand(src, "ADAPTIVE", _expand(_expand(_ADAPTIVE, "RECORD_AT", _RECORD_AT), "FIRST_STAGE",
                                                _FIRST_STAGE))
+        src = _expand(_expand(src, "OBS_STAGES", obs_stages), "LOCAL_PASS", local)
         src = _expand(src, "ROBOT", robot)
         src = _expand(src, "RECORD", record)
         src = _expand(src, "SCRATCH", _SCRATCH + (_LANE_SCRATCH if self.has_lanes else ""))
-        proj = self.has_projection
         src = _expand(src, "PROJECT_ADAPTIVE", "if ctrl_project(PC, i, x, oc + i * NC):\n    moved = True" if proj
                       else "pass")
-        src = _expand(src, "PROJECT", "ctrl_project(PC, i, x, oc + i * NC)" if proj else "pass")
-        src = src.replace("@NC1@", str(max(lay.nc, 1))).replace("@NW1@", str(max(work, 1)))
+        src = _expand(src, "PROJECT", project)
+        src = src.replace("@NC1@", str(max(lay.nc, 1))).replace("@NW1@", str(max(work, 1))).replace("@D3@", str(3 * d))
         if self.has_lanes:
             src = src.replace("@LD@", str(LANES * d)).replace("@NLV@", str(self.controller.lane_values))
             # every robot loop starts its blocks afresh: inext = -1, ihi = the loop's end
             src = re.sub(r"(?m)^( *)for i in range\((?:([^,()]+), )?([^,()]+)\):\n\1    ci = cl\[i\]",
                          lambda m: f"{m.group(1)}inext = -1\n{m.group(1)}i0_ = 0\n{m.group(1)}ihi = {m.group(3)}\n"
                                    f"{m.group(0)}", src)
-        if ev is not None and ev.any:   # the interval's tables once per stage, before every robot loop
+        if events:   # the interval's tables once per stage, before every robot loop
             src = re.sub(r"(?m)^( *)dist_law\(PD, ts, dist\)$",
                          lambda m: m.group(0) + "\n" + "\n".join(m.group(1) + ln for ln in _EVENTS_STAGE.splitlines()),
                          src)
             # and the neighbour states as received (delay, packets) once per stage and sample
             src = re.sub(r"(?m)^( *)(for i in range\([^)]*\):\n\1    ci = cl\[i\])",
                          r"\1if net:\n\1    gather(PE, b, iv, ts, Y, oxi, indptr, indices, N, 3 * D)\n"
-                         r"\1if noisy:\n\1    measure(PE, b, iv, ts, Y, oq, oqd, N, D)\n\1\2", src)
+                         r"\1if noisy:\n\1    measure(PE, b, iv, ts, Y, oq, oqd, 0, N, 0, D)\n\1\2", src)
         return src
 
     @cached_property
@@ -1133,47 +1248,81 @@ class System:
 
     def _run_robots(self, X: Arr, k0: int, k1: int, h: float, stride: int, final: bool, hA: Arr, hB: Arr, cc: Arr,
                     REC: Any, RSIG: Any, RLEAD: Arr, FAIL: Any, consts: tuple[Any, ...]) -> None:
-        """One sample, robots split over threads; the threads meet after every stage (a barrier per phase)."""
+        """One sample, robots split over threads, layer by layer (the step loop of ``run_serial_core``), pipelined:
+        the observer layer of step k + 1 reads no robot state, so the calling thread computes it (and its update)
+        while the pool takes the robots through every stage of step k; then the calling thread takes its own
+        share of step k's robots. One barrier per step. The shares are balanced from the measured times."""
+        import time
         from concurrent.futures import ThreadPoolExecutor
 
         k = self.kernel
         x = X[0]
         n = x.size
         lay = self.layout
-        N = lay.n_robots
+        N, d = lay.n_robots, lay.dof
         S = len(hB)
         T = self.threads()
-        KS = np.empty((S, n))
-        Yb = np.empty(n)
-        SG = np.zeros((N, len(SIGNALS), lay.dof))
-        Gs = [np.zeros((len(self.leaders), 3, lay.dof)) for _ in range(T)]
-        rb = [(N * j) // T for j in range(T + 1)]
-        sb = [(n * j) // T for j in range(T + 1)]
+        K = len(self.leaders)
+        # two sets of the observer's stage arrays: step k's (read by the robots) and step k + 1's (being written)
+        bufs = [(np.empty((S, n)), np.empty((S, n)), np.zeros((S, K, 3, d)), np.zeros((S, d))) for _ in range(2)]
+        SG = np.zeros((N, len(SIGNALS), d))
+        G = np.zeros((K, 3, d))
         r0 = -(-k0 // stride)
-        with ThreadPoolExecutor(T) as pool:
-            def phase(f: Any) -> list[Any]:
-                return list(pool.map(f, range(T)))
+        ox = slice(lay.oxi, lay.oxi + 3 * N * d)
+        lb = LOCAL_BLOCK
+        t_obs, t_rob = 1.0, 1.0 * N   # running estimates: one observer step, one robot-step of all N robots
 
-            def evaluate(ts: float, Y: Arr, DY: Arr, want: bool) -> None:
-                phase(lambda j: k.eval_range(rb[j], rb[j + 1], ts, Y, DY, SG, want, Gs[j], *consts))
+        def shares() -> list[int]:
+            """Robot bounds of the T threads (thread 0, the caller, also runs the observer), in whole blocks."""
+            if T == 1:
+                return [0, N]
+            n0 = max(0.0, ((t_obs + t_rob) / T - t_obs) / (t_rob / N))
+            b1 = min(N, round(n0 / lb) * lb)
+            rest = N - b1
+            return [0, b1, *(b1 + rest * j // (T - 1) // lb * lb for j in range(1, T - 1)), N]
 
+        def obs(kk: int, buf: Any) -> float:
+            KS, YS, GS, DS = buf
+            return k.obs_stages(kk, h, x, KS, YS, GS, DS, hA, hB, cc, *consts)
+
+        def robots(lo: int, hi: int, kk: int, buf: Any, want: bool, r: int) -> tuple[float, float]:
+            t = time.perf_counter()
+            bad = k.local_range(lo, hi, kk, h, want, r, x, buf[1], buf[2], buf[3], hA, hB, cc, SG, REC, RSIG,
+                                *consts) if hi > lo else 0.0
+            return bad, time.perf_counter() - t
+
+        obad = obs(k0, bufs[k0 % 2]) if k1 > k0 else 0.0
+        with ThreadPoolExecutor(max(T - 1, 1)) as pool:
             for kk in range(k0, k1):
+                cur, nxt = bufs[kk % 2], bufs[(kk + 1) % 2]
                 want = kk % stride == 0
-                for st in range(S):
-                    if st > 0:
-                        phase(lambda j, st=st: k.combine_range(sb[j], sb[j + 1], x, KS, Yb, st, hA))
-                    evaluate(kk * h + cc[st] * h, x if st == 0 else Yb, KS[st], want and st == 0)
-                    if want and st == 0:
-                        k.record_one(kk // stride - r0, 0, x, SG, Gs[0], REC, RSIG, RLEAD, *consts[:5], consts[11])
-                bad = sum(phase(lambda j: k.update_range(sb[j], sb[j + 1], x, KS, hB)))
+                r = kk // stride - r0
+                bd = shares()
+                futs = [pool.submit(robots, bd[j], bd[j + 1], kk, cur, want, r) for j in range(1, T)]
+                t = time.perf_counter()
+                nobad = obs(kk + 1, nxt) if kk + 1 < k1 else 0.0
+                t_o = time.perf_counter() - t
+                bad, t_0 = robots(bd[0], bd[1], kk, cur, want, r)
+                bad += obad
+                done = [f.result() for f in futs]
+                bad += sum(v for v, _ in done)
+                # the estimates: the observer's time, and the robots' time per robot (from the largest share)
+                t_obs = 0.8 * t_obs + 0.2 * t_o if kk > k0 else t_o
+                j = max(range(T), key=lambda j: bd[j + 1] - bd[j])
+                tj = t_0 if j == 0 else done[j - 1][1]
+                t_r = tj / max(bd[j + 1] - bd[j], 1) * N
+                t_rob = 0.8 * t_rob + 0.2 * t_r if kk > k0 else t_r
+                if want:
+                    RLEAD[r] = cur[2][0]
                 if bad != 0.0 or not math.isfinite(bad):
                     FAIL[0] = kk + 1
+                    if kk + 1 < k1:   # the observer ran one step ahead: back to its state after step kk
+                        x[ox] = nxt[1][0, ox]
                     return
-                if self.has_projection:
-                    phase(lambda j: k.project_range(rb[j], rb[j + 1], x, lay.oc, consts[15]))
+                obad = nobad
             if final and k1 % stride == 0:
-                evaluate(k1 * h, x, KS[0], True)
-                k.record_one(k1 // stride - r0, 0, x, SG, Gs[0], REC, RSIG, RLEAD, *consts[:5], consts[11])
+                k.eval_range(0, N, k1 * h, x, bufs[0][0][0], SG, True, G, *consts)
+                k.record_one(k1 // stride - r0, 0, x, SG, G, REC, RSIG, RLEAD, *consts[:5], consts[11])
 
     # ------------------------------------------------------------------ initial state and errors
     def initial_state(self, q0: Arr, qd0: Arr, xi0: Arr | None = None, ctrl0: dict[str, Any] | None = None) -> Arr:

@@ -316,22 +316,23 @@ def gauss(seed, a, b, c):
 
 
 @law
-def measure(E, b, iv, ts, Y, oq, oqd, N, d):
-    """The measured q and q̇ of every robot at time ts (sample b, interval iv): the true values plus the
-    interval's noise, into ``E.qm[b]`` (once per stage; the draws of a step are cached, since its stages share
-    them)."""
+def measure(E, b, iv, ts, Y, oq, oqd, lo, hi, base, d):
+    """The measured q and q̇ of robots lo..hi-1 at time ts (sample b, interval iv): the true values (robot i's
+    at ``Y[oq + (i - base) d + k]`` and ``Y[oqd + (i - base) d + k]``) plus the interval's noise, into ``E.qm[b]``
+    (once per stage; the draws of a step are cached, since its stages share them)."""
     step = int(math.floor(ts / E.h + 1e-9))   # noqa: RUF046 (numba)
     seed = E.seeds[b]
-    for i in range(N):
+    for i in range(lo, hi):
         sq = E.sq[iv, i]
         sqd = E.sqd[iv, i]
         if E.nstep[b, i] != step and (sq > 0.0 or sqd > 0.0):
             for k in range(d):   # the pair: q's and qd's noise of joint k
                 E.nval[b, i, k], E.nval[b, i, d + k] = gauss(seed, step, i, k)
             E.nstep[b, i] = step
+        j = i - base
         for k in range(d):
-            E.qm[b, i, k] = Y[oq + i * d + k] + (sq * E.nval[b, i, k] if sq > 0.0 else 0.0)
-            E.qm[b, i, d + k] = Y[oqd + i * d + k] + (sqd * E.nval[b, i, d + k] if sqd > 0.0 else 0.0)
+            E.qm[b, i, k] = Y[oq + j * d + k] + (sq * E.nval[b, i, k] if sq > 0.0 else 0.0)
+            E.qm[b, i, d + k] = Y[oqd + j * d + k] + (sqd * E.nval[b, i, d + k] if sqd > 0.0 else 0.0)
 
 
 @law
