@@ -110,6 +110,20 @@ def test_divergence_names_time_robot_quantity():
         cft.simulate(sc, seed=0, progress=False)
 
 
+def test_divergence_is_reported_alike_in_every_threading_mode():
+    """The pipelined robots mode runs the observer one step ahead; at a blow-up it reports the serial loop's time,
+    robot and quantity, with the state of the failed step."""
+    sc = generate(2, 20, seed=1, t_end=0.05)
+    sc = sc.with_overrides({"initial.qd": [-1e150, 1e150]})
+    msgs = []
+    for mode in ("serial", "robots"):
+        with pytest.raises(SimulationDiverged) as exc:
+            cft.simulate(sc, seed=0, progress=False, mode=mode)
+        msgs.append(str(exc.value))
+    assert msgs[0] == msgs[1]
+    assert "diverged at t = " in msgs[0]
+
+
 def test_numpy_backend_is_a_clear_error():
     with pytest.raises(ScenarioError, match=r"^simulation\.backend = 'numpy': the numpy engine was removed"):
         cft.load_scenario("paper", ["simulation.backend='numpy'"])

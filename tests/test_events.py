@@ -308,3 +308,15 @@ def test_robustness_study_is_seeded_resumable_and_complete(tmp_path):
     assert again["table"] == res["table"]
     with pytest.raises(cft.errors.ConfigError, match=r"^--delay = \[0\.0\]: expected values > 0"):
         robustness_study(sc, **{**kw, "delay_ms": [0.0]})
+
+
+def test_noise_and_faults_are_the_same_in_the_pipelined_robots_mode():
+    """Robots mode (the observer of step k + 1 beside the robots of step k, engine/assemble.py) with sensor noise
+    and an actuator fault gives the serial loop's results bit for bit."""
+    evs = [{"kind": "sensor_noise", "sigma_q": 1e-3, "sigma_qd": 1e-2, "t": 0.2},
+           {"kind": "actuator", "robots": [3], "joints": [1], "effectiveness": 0.5, "t": 0.3}]
+    sc = paper(evs, t_end=0.6)
+    a = cft.simulate_batch(sc, [0], progress=False, mode="serial")[0].ds
+    b = cft.simulate_batch(sc, [0], progress=False, mode="robots")[0].ds
+    for k in ("q", "xhat", "tau", "psi", "e_hat", "Khat_norm"):
+        np.testing.assert_array_equal(a[k].values, b[k].values)

@@ -250,7 +250,13 @@ for st in range(S):
     ts = t0 + Cc[st] * h
     G = GS[st]
     dist = DS[st]
-    leaders_at(PL, ts, G)
+    if st > 0 and Cc[st] == Cc[st - 1]:   # a stage at the previous one's time (RK4's second and third)
+        for kq in range(K):
+            for rr in range(3):
+                for k in range(D):
+                    G[kq, rr, k] = GS[st - 1, kq, rr, k]
+    else:
+        leaders_at(PL, ts, G)
     dist_law(PD, ts, dist)
     if st > 0:
         combine_range(oxi, oxi + 3 * N * D, x, KS, YS[st], st, hA)
@@ -262,26 +268,33 @@ for st in range(S):
 obad = update_range(oxi, oxi + 3 * N * D, x, KS, hB)
 """
 
-# Robots lo..hi-1 through every stage of step kk, LANES at a time: the block's stage state YB = x + sum_p hA[st, p]
-# KB[p] (q, qd, controller: three contiguous segments of x), its derivatives into KB[st]; then its record (at
-# t0, before the update), its update and its projection
+# Robots lo..hi-1 through every stage of step kk, LB at a time. A block's local state is copied into XB (q, qd
+# (nb, D), then the controller's (nb, NC): one contiguous vector), its stage states YB = XB + sum_p hA[st, p] KB[p]
+# and its derivatives KB[st] stay in cache; then its record (at t0, before the update), its update, the copy
+# back into x and its projection
 _LOCAL_PASS = """\
 YB = KB[S]
-YL = YB
+XB = KB[S + 1]
 lq = 0
-lqd = LB * D
-lc = 2 * LB * D
 for i0 in range(lo, hi, LB):
     nb = min(LB, hi - i0)
+    lqd = nb * D
+    lc = 2 * nb * D
+    ml = lc + nb * NC
+    for j in range(nb * D):
+        XB[j] = x[oq + i0 * D + j]
+        XB[lqd + j] = x[oqd + i0 * D + j]
+    for j in range(nb * NC):
+        XB[lc + j] = x[oc + i0 * NC + j]
     for st in range(S):
         ts = t0 + Cc[st] * h
         G = GS[st]
         dist = DS[st]
         Y = YS[st]
         wsig = want and st == 0
-        combine_seg(x, oq + i0 * D, KB, YB, lq, nb * D, st, hA)
-        combine_seg(x, oqd + i0 * D, KB, YB, lqd, nb * D, st, hA)
-        combine_seg(x, oc + i0 * NC, KB, YB, lc, nb * NC, st, hA)
+        if st > 0:
+            combine_seg(XB, 0, KB, YB, 0, ml, st, hA)
+        YL = XB if st == 0 else YB
         DL = KB[st]
         @EVENTS_LOCAL@
         for j0 in range(0, nb, LANES):
@@ -297,8 +310,12 @@ for i0 in range(lo, hi, LB):
         YX = YS[0]
         for i in range(i0, i0 + nb):
             @RECORD_ROBOT@
-    bb = (update_seg(x, oq + i0 * D, KB, lq, nb * D, hB) + update_seg(x, oqd + i0 * D, KB, lqd, nb * D, hB)
-          + update_seg(x, oc + i0 * NC, KB, lc, nb * NC, hB))
+    bb = update_seg(XB, 0, KB, 0, ml, hB)
+    for j in range(nb * D):
+        x[oq + i0 * D + j] = XB[j]
+        x[oqd + i0 * D + j] = XB[lqd + j]
+    for j in range(nb * NC):
+        x[oc + i0 * NC + j] = XB[lc + j]
     bad += bb
     if bb == 0.0:
         for i in range(i0, i0 + nb):
