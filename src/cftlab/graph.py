@@ -241,24 +241,30 @@ class Topology:
         intra = nz & (cs == cd)
         A_in = sp.csr_matrix((np.ones(int(intra.sum())), (self.src[intra], self.dst[intra])),
                              shape=(self.n, self.n))  # row j -> columns i (out-neighbours)
-        seen = np.zeros(self.n, dtype=bool)  # allocated once: the whole check stays linear in robots and edges
-        for k, members in enumerate(self.clusters):
+        # one breadth-first search from every pinned robot at once: intra-cluster edges never leave a cluster, so
+        # it finds what the per-cluster searches would, in a few sparse products for the whole graph
+        pinned = self.pinning > 0
+        seen = pinned.copy()
+        frontier = np.flatnonzero(pinned)
+        while frontier.size:
+            nxt = A_in[frontier].indices
+            nxt = np.unique(nxt[~seen[nxt]])
+            seen[nxt] = True
+            frontier = nxt
+        n_roots = np.bincount(cof[pinned], minlength=K)
+        n_missing = np.bincount(cof[~seen], minlength=K)
+        bad_k = np.flatnonzero((n_roots == 0) | (n_missing > 0))
+        if bad_k.size:   # the first cluster (in order) that fails, with the message of its first failure
+            k = int(bad_k[0])
+            members = self.clusters[k]
             roots = [i for i in members if self.pinning[i] > 0]
             if not roots:
                 raise TopologyError(
                     f"Assumption 1 violated: no robot of cluster {clab(k)} is pinned to its leader (all b_i = 0)")
-            seen[roots] = True
-            frontier = np.asarray(roots)
-            while frontier.size:
-                nxt = A_in[frontier].indices
-                nxt = nxt[~seen[nxt]]
-                seen[nxt] = True
-                frontier = np.unique(nxt)
             missing = [i for i in members if not seen[i]]
-            if missing:
-                raise TopologyError(
-                    f"Assumption 1 violated: robot {lab(missing[0])} of cluster {clab(k)} is not reachable "
-                    f"from the cluster's leader (pinned robots: {', '.join(lab(r) for r in roots)})")
+            raise TopologyError(
+                f"Assumption 1 violated: robot {lab(missing[0])} of cluster {clab(k)} is not reachable "
+                f"from the cluster's leader (pinned robots: {', '.join(lab(r) for r in roots)})")
         # Assumption 2: zero row sums towards every foreign cluster
         if inter.any():
             key = self.dst[inter] * K + cs[inter]
@@ -279,13 +285,23 @@ class Topology:
         small = self.n <= 2000
         eig_min = np.inf
         all_eigs: list[NDArray[np.complex128]] = []
-        for k, members in enumerate(self.clusters):
+        todo = range(K)
+        if not small:
+            # a cluster without negative intra-cluster weights: with every robot reachable from a pinned one
+            # (checked above), L_k + B_k is a non-singular M-matrix, and no factorisation is needed; its smallest
+            # diagonal entry is the estimate (all such clusters at once)
+            signed = np.zeros(K, dtype=bool)
+            signed[cs[intra & (self.weight < 0)]] = True
+            plain = ~signed[cof]
+            if plain.any():
+                eig_min = float(M.diagonal()[plain].min())
+            todo = np.flatnonzero(signed).tolist()
+        for k in todo:
+            members = self.clusters[k]
             idx = np.asarray(members)
             blk = Mp[starts[k]:starts[k + 1], starts[k]:starts[k + 1]]
             off = blk - sp.diags(blk.diagonal())
             if not small and (off.data <= 0).all():
-                # non-negative intra-cluster weights: with every robot reachable from a pinned one (checked
-                # above), L_k + B_k is a non-singular M-matrix; no factorisation needed
                 eig_min = min(eig_min, float(blk.diagonal().min()))
                 continue
             if idx.size <= 2000:

@@ -93,11 +93,17 @@ class _Records:
         self.lead = np.empty((n_total, len(model.leaders), 3, lay.dof), dtype=np.float32)
         self.n = 0
 
+    def out(self, n_rec: int) -> tuple[np.ndarray, np.ndarray]:
+        """The next ``n_rec`` rows of the state and signal records, for a kernel call to record into."""
+        sl = slice(self.n, self.n + n_rec)
+        return self.rec[sl], self.sig[sl]
+
     def add(self, ts: np.ndarray, REC: np.ndarray, RSIG: np.ndarray, RLEAD: np.ndarray, count: int) -> None:
         sl = slice(self.n, self.n + count)
         self.t[sl] = ts[:count]
-        self.rec[sl] = REC[:count]
-        self.sig[sl] = RSIG[:count]
+        if not np.may_share_memory(REC, self.rec):   # recorded elsewhere than in out(): copy
+            self.rec[sl] = REC[:count]
+            self.sig[sl] = RSIG[:count]
         self.lead[sl] = RLEAD[:count]
         self.n += count
 
@@ -268,7 +274,8 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
                 span = max(1, min(chunk_records, round(EARLY_CHECK_EVERY / s.record_every)))
             k1 = min(k + stride * span, n)   # short chunks early: the stability check samples the transient
             final = k1 == n
-            REC, RSIG, RLEAD, FAIL = model.run(X, k, k1, s.dt, stride, final, mode)
+            REC, RSIG, RLEAD, FAIL = model.run(X, k, k1, s.dt, stride, final, mode,
+                                               out=recs.out(model.n_records(k, k1, stride, final)))
             first = -(-k // stride)
             ts = (first + np.arange(REC.shape[0])) * stride * s.dt
             bad = np.flatnonzero(FAIL >= 0)

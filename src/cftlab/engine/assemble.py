@@ -993,13 +993,15 @@ class System:
         return "robots" if self.n_robots >= ROBOTS_MODE_MIN else "serial"
 
     @_compiles
-    def run(self, X: Arr, k0: int, k1: int, h: float, stride: int, final: bool, mode: str | None = None
+    def run(self, X: Arr, k0: int, k1: int, h: float, stride: int, final: bool, mode: str | None = None,
+            out: tuple[NDArray[np.float32], NDArray[np.float32]] | None = None
             ) -> tuple[NDArray[np.float32], NDArray[np.float32], Arr, NDArray[np.int64]]:
         """Advance ``X`` (B, n) in place from step ``k0`` to ``k1`` of size ``h``.
 
         Returns ``(REC, RSIG, RLEAD, FAIL)``: recorded states (n_rec, B, N, n_rec_state) and signals
         (n_rec, B, N, n_signals, d) in float32, leader states (n_rec, K, 3, d), and per sample the step at which
-        the state stopped being finite (-1: never).
+        the state stopped being finite (-1: never). ``out = (REC, RSIG)``: C-contiguous float32 arrays of those
+        shapes to record into (a caller's record store), returned as REC and RSIG.
         """
         self._check_state(X, "System.run")
         if self.adaptive:
@@ -1018,8 +1020,14 @@ class System:
             self.events.prepare(B)
         nr = self.n_records(k0, k1, stride, final)
         lay = self.layout
-        REC = np.zeros((nr, B, lay.n_robots, lay.n_rec), dtype=np.float32)
-        RSIG = np.zeros((nr, B, lay.n_robots, len(SIGNALS), lay.dof), dtype=np.float32)
+        shapes = ((nr, B, lay.n_robots, lay.n_rec), (nr, B, lay.n_robots, len(SIGNALS), lay.dof))
+        if out is None:
+            REC, RSIG = np.zeros(shapes[0], dtype=np.float32), np.zeros(shapes[1], dtype=np.float32)
+        else:
+            REC, RSIG = out
+            for a, shp in zip(out, shapes, strict=True):
+                if a.shape != shp or a.dtype != np.float32 or not a.flags.c_contiguous:
+                    raise ValueError(f"System.run: out arrays must be C-contiguous float32 of shapes {shapes}")
         RLEAD = np.zeros((nr, len(self.leaders), 3, lay.dof))
         FAIL = np.full(B, -1, dtype=np.int64)
         tab = self.tableau
@@ -1039,18 +1047,14 @@ class System:
 
         bounds = [(B * j) // T for j in range(T + 1)]
 
-        def work(j: int) -> None:
+        def work(j: int) -> None:   # X[lo:hi] and FAIL[lo:hi] are contiguous views: advanced in place
             lo, hi = bounds[j], bounds[j + 1]
-            Xj = np.ascontiguousarray(X[lo:hi])
-            Rj = np.zeros((nr, hi - lo, lay.n_robots, lay.n_rec), dtype=np.float32)
-            Sj = np.zeros((nr, hi - lo, lay.n_robots, len(SIGNALS), lay.dof), dtype=np.float32)
-            Lj = np.zeros_like(RLEAD)
-            Fj = np.full(hi - lo, -1, dtype=np.int64)
-            fn(Xj, int(k0), int(k1), float(h), int(stride), bool(final), hA, hB, cc, Rj, Sj, Lj, Fj, *consts[:-1],
-               self._event_params(lo, hi))
-            X[lo:hi], REC[:, lo:hi], RSIG[:, lo:hi], FAIL[lo:hi] = Xj, Rj, Sj, Fj
-            if lo == 0:
-                RLEAD[...] = Lj
+            Rj = np.empty((nr, hi - lo, lay.n_robots, lay.n_rec), dtype=np.float32)
+            Sj = np.empty((nr, hi - lo, lay.n_robots, len(SIGNALS), lay.dof), dtype=np.float32)
+            Lj = RLEAD if lo == 0 else np.zeros_like(RLEAD)
+            fn(X[lo:hi], int(k0), int(k1), float(h), int(stride), bool(final), hA, hB, cc, Rj, Sj, Lj, FAIL[lo:hi],
+               *consts[:-1], self._event_params(lo, hi))
+            REC[:, lo:hi], RSIG[:, lo:hi] = Rj, Sj
 
         with ThreadPoolExecutor(T) as pool:
             list(pool.map(work, range(T)))
