@@ -130,7 +130,7 @@ _ROBOT = ("ci = cl[i]\n@LANES@\n" + _OBS_ROBOT + "YL = Y\nDL = DY\nlq = oq\nlqd 
 # for a block of LANES robots before it when the controller has a lane law (see _LANES)
 _E_HAT = "{e} = {qm} - off[{i}, k] - {xh}\n{ed} = {qdm} - {vh}"
 
-LANES = 8   # robots per block of a controller's lane law (its loop over LANES * d entries vectorises)
+LANES = 16   # robots per block of a controller's lane law (its loop over LANES * d entries vectorises; 16: 2-3 % faster than 8)
 LOCAL_BLOCK = 32   # robots per block of the layered step loop (a multiple of LANES)
 
 # At the first robot of every block of LANES robots: e_hat of the block into EB/EDB, then the controller's lane
