@@ -12,7 +12,9 @@ Cases (full mode; ``--short`` uses much shorter horizons and smaller batches):
                   rkc10 at 5e-4 since issue 10, 2.5x the evaluations): ``cft.simulate`` after a warm-up call in the
                   same process, and ``System.run`` alone over all 30000 steps;
 2. ``numpy``      ``tests/reference/paper_loop.py`` (``ReferenceLoop``, RK4) on the paper scenario for 0.5 s;
-3. ``gen-N``      generated networks ``generate(K, 10)`` for N = 100, 1000, 10000 (2000 / 1000 / 200 steps);
+3. ``gen-N``      generated networks ``generate(K, 10)`` for N = 100, 1000, 10000 (2000 / 1000 / 1000 steps: at
+                  N = 10,000 the fixed cost of cft.simulate, about 0.3 s of building and TOML, stays a small part
+                  of the rate);
 4. ``batch256``   ``simulate_batch`` of 256 paper samples over 15 s: rate, peak RSS, RSS per sample and the
                   per-sample time against one sample;
 5. ``batch2``     2 samples against 1 sample (both cores used from B = 2);
@@ -51,7 +53,7 @@ DT = 5e-4
 PAPER_N = 10
 
 CONFIG = {
-    "full": {"paper_t": 15.0, "numpy_t": 0.5, "gen_steps": {100: 2000, 1000: 1000, 10000: 200},
+    "full": {"paper_t": 15.0, "numpy_t": 0.5, "gen_steps": {100: 2000, 1000: 1000, 10000: 1000},
              "batch": 256, "batch_t": 15.0, "b2_t": 15.0, "cli_t_end": None, "repeat": 3},
     "short": {"paper_t": 0.5, "numpy_t": 0.05, "gen_steps": {100: 200, 1000: 100, 10000: 20},
               "batch": 16, "batch_t": 0.5, "b2_t": 0.5, "cli_t_end": 0.5, "repeat": 1},
