@@ -130,7 +130,8 @@ _ROBOT = ("ci = cl[i]\n@LANES@\n" + _OBS_ROBOT + "YL = Y\nDL = DY\nlq = oq\nlqd 
 # for a block of LANES robots before it when the controller has a lane law (see _LANES)
 _E_HAT = "{e} = {qm} - off[{i}, k] - {xh}\n{ed} = {qdm} - {vh}"
 
-LANES = 16   # robots per block of a controller's lane law (its loop over LANES * d entries vectorises; 16: 2-3 % faster than 8)
+LANES = 16   # robots per block of a controller's lane law (its loop over LANES * d entries vectorises; 16: 2-3 % faster
+             # than 8)
 LOCAL_BLOCK = 32   # robots per block of the layered step loop (a multiple of LANES)
 
 # At the first robot of every block of LANES robots: e_hat of the block into EB/EDB, then the controller's lane
@@ -1291,16 +1292,20 @@ class System:
         r0 = -(-k0 // stride)
         ox = slice(lay.oxi, lay.oxi + 3 * N * d)
         lb = LOCAL_BLOCK
-        t_obs, t_rob = 1.0, 1.0 * N   # running estimates: one observer step, one robot-step of all N robots
+        t_obs = 0.0                  # running estimates: the observer's time per step, and each thread's time per robot
+        c = [1.0] * T
 
         def shares() -> list[int]:
-            """Robot bounds of the T threads (thread 0, the caller, also runs the observer), in whole blocks."""
-            if T == 1:
-                return [0, N]
-            n0 = max(0.0, ((t_obs + t_rob) / T - t_obs) / (t_rob / N))
-            b1 = min(N, round(n0 / lb) * lb)
-            rest = N - b1
-            return [0, b1, *(b1 + rest * j // (T - 1) // lb * lb for j in range(1, T - 1)), N]
+            """Robot bounds of the T threads, in whole blocks, so that all finish together: thread j takes
+            n_j = (tau - [j = 0] t_obs) / c_j robots (thread 0, the caller, also runs the observer). A thread on a
+            core that is busy with other work measures a larger c_j and gets fewer robots."""
+            tau = (N + t_obs / c[0]) / sum(1.0 / cj for cj in c)
+            n = [max(0.0, tau - t_obs) / c[0], *(tau / cj for cj in c[1:])]
+            bounds, acc = [0], 0.0
+            for j in range(T - 1):
+                acc += n[j]
+                bounds.append(min(N, max(bounds[-1], round(acc / lb) * lb)))
+            return [*bounds, N]
 
         def obs(kk: int, buf: Any) -> float:
             KS, YS, GS, DS = buf
@@ -1327,12 +1332,12 @@ class System:
                 bad += obad
                 done = [f.result() for f in futs]
                 bad += sum(v for v, _ in done)
-                # the estimates: the observer's time, and the robots' time per robot (from the largest share)
+                # the estimates: the observer's time, and each thread's time per robot
                 t_obs = 0.8 * t_obs + 0.2 * t_o if kk > k0 else t_o
-                j = max(range(T), key=lambda j: bd[j + 1] - bd[j])
-                tj = t_0 if j == 0 else done[j - 1][1]
-                t_r = tj / max(bd[j + 1] - bd[j], 1) * N
-                t_rob = 0.8 * t_rob + 0.2 * t_r if kk > k0 else t_r
+                for j, tj in enumerate([t_0, *(v for _, v in done)]):
+                    if bd[j + 1] - bd[j] >= lb:
+                        cj = tj / (bd[j + 1] - bd[j])
+                        c[j] = 0.8 * c[j] + 0.2 * cj if kk > k0 else cj
                 if want:
                     RLEAD[r] = cur[2][0]
                 if bad != 0.0 or not math.isfinite(bad):
