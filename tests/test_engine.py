@@ -261,3 +261,24 @@ def test_trajectories_match_reference_on_seeds_0_to_9_at_the_default_step():
         got = model.layout.unpack(X[0])
         diffs.append(max(float(np.abs(got[k] - states[-1][k]).max()) for k in ("q", "qd", "xi", "Khat", "varpi")))
     assert max(diffs) < 1e-10, diffs
+
+
+def test_run_records_into_given_arrays():
+    """System.run(out=(REC, RSIG)) records into the caller's arrays (what simulate_batch does with its record
+    store), in every threading mode, with the results of its own arrays; arrays of another shape are refused."""
+    sc = cft.load_scenario("paper", {"simulation.t_end": 0.05, "simulation.stability_check": False})
+    model = sc.build()
+    X0 = np.ascontiguousarray(np.stack([model.initial_state(*sc.sample_initial(s)) for s in (0, 1, 2)]))
+    stride = 20
+    ref = model.run(X0.copy(), 0, 100, 5e-4, stride, True, "serial")
+    nr = model.n_records(0, 100, stride, True)
+    lay = model.layout
+    for mode in ("serial", "samples"):
+        REC = np.full((nr, 3, lay.n_robots, lay.n_rec), np.nan, dtype=np.float32)
+        RSIG = np.full((nr, 3, lay.n_robots, 14, lay.dof), np.nan, dtype=np.float32)
+        got = model.run(X0.copy(), 0, 100, 5e-4, stride, True, mode, out=(REC, RSIG))
+        assert got[0] is REC and got[1] is RSIG
+        np.testing.assert_array_equal(REC, ref[0])
+        np.testing.assert_array_equal(RSIG, ref[1])
+    with pytest.raises(ValueError, match="out arrays must be C-contiguous float32"):
+        model.run(X0.copy(), 0, 100, 5e-4, stride, True, out=(REC[:-1], RSIG))
