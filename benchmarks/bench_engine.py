@@ -19,6 +19,7 @@ Cases (full mode; ``--short`` uses much shorter horizons and smaller batches):
                   per-sample time against one sample;
 5. ``batch2``     2 samples against 1 sample (both cores used from B = 2);
 6. ``batch2-loaded``  the same with the other core busy (a ``while True: pass`` subprocess, killed after);
+6b. ``robots-loaded``  ``System.run`` of the N = 10,000 network in robots mode and serially with the other core busy;
 7. ``compile``    the first ``cft.simulate("paper", t_end=0.01)`` of a process with an empty
                   ``CFTLAB_CACHE_DIR`` (cold compile), then a second process with the same directory (cache hit);
 8. ``cli``        ``cftlab run paper --out TMP --no-progress --dt 5e-4`` (RK4) warm, after a run filling the cache, and
@@ -54,12 +55,13 @@ PAPER_N = 10
 
 CONFIG = {
     "full": {"paper_t": 15.0, "numpy_t": 0.5, "gen_steps": {100: 2000, 1000: 1000, 10000: 1000},
-             "batch": 256, "batch_t": 15.0, "b2_t": 15.0, "cli_t_end": None, "repeat": 3},
+             "batch": 256, "batch_t": 15.0, "b2_t": 15.0, "loaded_steps": 200, "cli_t_end": None, "repeat": 3},
     "short": {"paper_t": 0.5, "numpy_t": 0.05, "gen_steps": {100: 200, 1000: 100, 10000: 20},
-              "batch": 16, "batch_t": 0.5, "b2_t": 0.5, "cli_t_end": 0.5, "repeat": 1},
+              "batch": 16, "batch_t": 0.5, "b2_t": 0.5, "loaded_steps": 20, "cli_t_end": 0.5, "repeat": 1},
 }
 ROBOTS_PER_CLUSTER = 10
-CASES = ("paper", "numpy", "gen-100", "gen-1000", "gen-10000", "batch", "batch2", "batch2-loaded", "compile", "cli")
+CASES = ("paper", "numpy", "gen-100", "gen-1000", "gen-10000", "batch", "batch2", "batch2-loaded", "robots-loaded",
+         "compile", "cli")
 
 TARGETS = {
     "paper_s": 0.3,            # paper run integrates in <= 0.3 s
@@ -244,6 +246,25 @@ def case_batch2_loaded(cfg: dict, repeat: int) -> dict:
     return {"rows": [r1, r2, r2s], "loadavg_1min_during": max(load, 1e-9), "peak_rss_mb": _peak_mb()}
 
 
+def case_robots_loaded(cfg: dict, repeat: int) -> dict:
+    """N = 10,000: robots mode against serial, both with the other core busy (each thread's share follows its
+    measured speed, so robots mode should degrade to about the serial time, not below it)."""
+    from cftlab.scenarios import generate
+
+    steps = cfg["loaded_steps"]
+    sc = generate(10000 // ROBOTS_PER_CLUSTER, ROBOTS_PER_CLUSTER, seed=0, t_end=steps * DT, dt=DT)
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        time.sleep(0.5)
+        rows = [_kernel_row(sc, "System.run 1000x10 robots, other core busy", repeat, "robots"),
+                _kernel_row(sc, "System.run 1000x10 serial, other core busy", repeat, "serial")]
+        load = os.getloadavg()[0]
+    finally:
+        busy.kill()
+        busy.wait()
+    return {"rows": rows, "loadavg_1min_during": max(load, 1e-9), "peak_rss_mb": _peak_mb()}
+
+
 _FIRST_RUN = """\
 import json, resource, time
 t0 = time.perf_counter()
@@ -346,7 +367,8 @@ def run_case(name: str, cfg: dict, repeat: int) -> dict:
     if name.startswith("gen-"):
         return case_gen(cfg, repeat, int(name[4:]))
     fn = {"paper": case_paper, "numpy": case_numpy, "batch": case_batch, "batch2": case_batch2,
-          "batch2-loaded": case_batch2_loaded, "compile": case_compile, "cli": case_cli}[name]
+          "batch2-loaded": case_batch2_loaded, "robots-loaded": case_robots_loaded, "compile": case_compile,
+          "cli": case_cli}[name]
     return fn(cfg, repeat)
 
 
@@ -490,6 +512,9 @@ def print_report(res: dict) -> None:
           f"{d['b2_loaded_slowdown_median']:.2f}x (median); 1 sample {d['b1_loaded_slowdown']:.2f}x; "
           f"serial mode B = 2 {ld['rows'][2]['min_s']:.3f} s vs threaded {ld['rows'][1]['min_s']:.3f} s "
           f"(1-min load during: {ld['loadavg_1min_during']:.2f})")
+    rl = cases["robots-loaded"]["rows"]
+    print(f"other core busy: N = 10000 robots mode {rl[0]['min_s']:.3f} s vs serial {rl[1]['min_s']:.3f} s (min; "
+          f"{rl[0]['steps']} steps)")
     co = cases["compile"]
     print(f"cold compile: {co['rows'][0]['min_s']:.1f} s (min) / {co['rows'][0]['median_s']:.1f} s (median); cache "
           f"hit {co['rows'][2]['min_s']:.2f} / {co['rows'][2]['median_s']:.2f} s; {co['cache_files']} cache files")

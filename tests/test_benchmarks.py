@@ -9,7 +9,8 @@ import sys
 from pathlib import Path
 
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_engine.py"
-CASES = ("paper", "numpy", "gen-100", "gen-1000", "gen-10000", "batch", "batch2", "batch2-loaded", "compile", "cli")
+CASES = ("paper", "numpy", "gen-100", "gen-1000", "gen-10000", "batch", "batch2", "batch2-loaded", "robots-loaded",
+         "compile", "cli")
 
 
 def _numbers(obj, path="") -> list[tuple[str, float]]:
