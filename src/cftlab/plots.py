@@ -484,13 +484,14 @@ def events(res):
                              label=f"cluster {c}")
         axes[1].set_ylabel(r"$\max_{i\in V_k}|\tilde x_i|$ (rad)")
         axes[1].set_title("(b) observer error per cluster")
-        axes[1].legend(loc="lower left")
+        # the legend and the list of events beside the panels, where no curve of any scenario can be
+        axes[1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
         for ax in axes:
             mark_events(ax, res)
             ax.set_xlabel("time $t$ (s)")
         text = "\n".join(f"E{k + base}: {lab}" for k, lab in enumerate(labels))
         fig.suptitle(f"{ds.attrs.get('scenario_name', '')}: the run against its events")
-        axes[1].text(0.36, 0.45, text, transform=axes[1].transAxes, ha="center", va="center", fontsize=6.5,
+        axes[1].text(1.02, 0.0, text, transform=axes[1].transAxes, ha="left", va="bottom", fontsize=6.5,
                      bbox={"boxstyle": "round", "fc": "white", "ec": "0.7", "alpha": 0.9})
     return fig
 
