@@ -46,7 +46,8 @@ from .tableau import (
 __all__ = ["ADAPTIVE_STATE", "ROBOTS_MODE_MIN", "SIGNALS", "StateLayout", "System"]
 
 ROBOTS_MODE_MIN = 5000   # single samples of at least this many robots split their robots over threads
-                         # (measured: 0.73x of serial at N = 1000, 1.2-1.5x at N = 10,000 on 2 cores)
+                         # (set when threads met after every stage: 0.73x of serial at N = 1000; the pipelined
+                         # mode runs 1.85x serial at N = 10,000, and was not re-measured at N = 1000)
 
 Arr = NDArray[np.float64]
 SIGNALS = ("s", "e_hat", "ed_hat", "tau", "tau1", "tau2", "psi", "F", "eps", "e", "ed", "xtilde", "vtilde", "atilde")
@@ -205,8 +206,8 @@ EQM = PE.qm"""
 
 # The fixed-step loop, layer by layer (docs/design.md "Stepping the hierarchy"). The observer layer reads no
 # robot state and a robot's local layer reads only its own state and its own observer's estimates, so one
-# explicit step is: the observer through every stage (stage states kept in YS), then each block of LANES
-# robots through every stage with its local state on the stack, then the observer's update. Per entry the
+# explicit step is: the observer through every stage and its update (stage states kept in YS), then each block
+# of LB robots through every stage with its local state in a cache-resident work array (KB). Per entry the
 # arithmetic is that of a whole-state stage loop, in the same order: the results are bit-identical to it.
 _STEPS = """\
 r0 = (k0 + stride - 1) // stride
