@@ -166,7 +166,10 @@ def reference(paper_fine_short):
 def test_error_decreases_with_the_tolerance(reference, name):
     """Global error of q over 0.3 s against fine RK4. Measured: at rtol >= 1e-5 dopri5 runs near its stability
     limit in the boundary layer (stiff stretches) and its global error stays near 7e-4 (local control does
-    not bound it there); from 1e-6 on both pairs are below 1e-5 and reach the float32 floor at 1e-7."""
+    not bound it there). Between rtol 3e-6 and 3e-7 dopri5's global error is erratic in rtol: 1.5e-5, 5.0e-6,
+    8.6e-6, 6.9e-6 at 3e-6, 1e-6, 5e-7, 3e-7, and 1.05e-5, 3.05e-5, 3.1e-6, 6.0e-7 after last-bit changes of
+    tanh (README "Speed"), so the claim at 1e-6 is "a few 1e-5" (bound 6e-5), not a value resting on last
+    bits. Both pairs reach the float32 floor at 1e-7."""
     errs = []
     for rtol in (1e-4, 1e-6, 1e-7):
         sc = _paper(**{"simulation.integrator": name, "simulation.rtol": rtol, "simulation.atol": rtol * 1e-2})
@@ -177,7 +180,7 @@ def test_error_decreases_with_the_tolerance(reference, name):
     # q ~ 5 rad is recorded in float32 (ulp 4.8e-7), which floors the last error: both records are rounded to
     # float32, so their difference is a whole number of ulps, one or two at the floor
     assert errs[0] > 10 * errs[1] and errs[1] >= errs[2], errs
-    assert errs[0] < 2e-3 and errs[1] < 1e-5 and errs[2] <= 2 * 4.8e-7, errs
+    assert errs[0] < 2e-3 and errs[1] < 6e-5 and errs[2] <= 2 * 4.8e-7, errs
 
 
 def test_steps_do_not_depend_on_chunks_batches_or_the_record_grid():

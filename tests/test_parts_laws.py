@@ -13,7 +13,7 @@ from cftlab.model import disturbance as dist
 from cftlab.model import leaders as ld
 from cftlab.model import observer as obs
 from cftlab.model.local import hfna, rbf
-from cftlab.model.powers import lane_absp, lane_exp, lane_log, lane_sigp2, odd_parity, sigp, smooth
+from cftlab.model.powers import lane_absp, lane_exp, lane_log, lane_sigp2, lane_tanh, odd_parity, sigp, smooth
 
 
 @nb.njit
@@ -24,6 +24,11 @@ def _call_sigp(x, p):
 @nb.njit
 def _call_smooth(x, mode, w):
     return np.array([smooth(v, mode, w) for v in x])
+
+
+@nb.njit
+def _call_tanh(x):
+    return np.array([lane_tanh(v) for v in x])
 
 
 @nb.njit
@@ -58,6 +63,20 @@ def test_boundary_layer_signs():
     np.testing.assert_allclose(_call_smooth(x, 2, 0.05), np.sign(x))
     np.testing.assert_allclose(_call_smooth(x, 0, 0.05), np.tanh(x / 0.05), rtol=1e-15)
     np.testing.assert_allclose(_call_smooth(x, 1, 0.05), [-1, -0.2, 0, 0.2, 1])
+
+
+def test_branch_free_tanh_against_numpy():
+    """lane_tanh (Cephes' form) within 2 ulps of numpy's tanh on both sides of its switch at |x| = 0.625 and
+    out to the clamp at 20; exact limits, odd, NaN stays NaN."""
+    x = np.concatenate([np.linspace(-25, 25, 200_001), np.linspace(-0.7, 0.7, 100_001),
+                        [0.625, -0.625, np.nextafter(0.625, 0), 1e-300, -1e-300, 0.0]])
+    got, want = _call_tanh(x), np.tanh(x)
+    ulp = np.spacing(np.abs(want))
+    assert np.max(np.abs(got - want) / np.maximum(ulp, 5e-324)) <= 2.0
+    np.testing.assert_array_equal(_call_tanh(-x), -got)
+    lim = _call_tanh(np.array([np.inf, -np.inf, 30.0, -30.0, np.nan]))
+    np.testing.assert_array_equal(lim[:4], [1.0, -1.0, 1.0, -1.0])
+    assert np.isnan(lim[4])
 
 
 def test_paper_deadzone_closed_form():

@@ -16,7 +16,8 @@ import numpy as np
 from ..engine.bits import as_f64, as_i64
 from ..engine.part import law
 
-__all__ = ["MODES", "lane_absp", "lane_exp", "lane_log", "lane_sigp2", "odd_parity", "sgn", "sigp", "smooth"]
+__all__ = ["MODES", "lane_absp", "lane_exp", "lane_log", "lane_sigp2", "lane_tanh", "odd_parity", "sgn", "sigp",
+           "smooth"]
 
 MODES = {"tanh": 0, "sat": 1, "sign": 2}
 
@@ -50,15 +51,10 @@ def sgn(x):
 
 @law
 def smooth(x, mode, width):
-    r"""Implementation of :math:`\mathrm{sgn}(x)`: mode 0 ``tanh(x/width)``, 1 ``sat(x/width)``, 2 exact sign."""
+    r"""Implementation of :math:`\mathrm{sgn}(x)`: mode 0 ``tanh(x/width)`` (:func:`lane_tanh`), 1 ``sat(x/width)``,
+    2 exact sign; branch-free for a given mode, so that a lane law can call it."""
     if mode == 0:
-        v = x / width
-        if v > 20.0:
-            return 1.0
-        if v < -20.0:
-            return -1.0
-        t = math.expm1(2.0 * v)     # tanh(v) = (e^2v - 1)/(e^2v + 1), one expm1
-        return t / (t + 2.0)
+        return lane_tanh(x / width)
     if mode == 1:
         v = x / width
         return 1.0 if v > 1.0 else (-1.0 if v < -1.0 else v)
@@ -110,6 +106,22 @@ def lane_log(x):
     R = z * (_LG1 + w * (_LG3 + w * (_LG5 + w * _LG7))) + w * (_LG2 + w * (_LG4 + w * _LG6))
     hfsq = 0.5 * f * f
     return dk * _LN2HI - ((hfsq - (s * (hfsq + R) + dk * _LN2LO)) - f)
+
+
+_TP0, _TP1, _TP2 = -9.64399179425052238628e-1, -9.92877231001918586564e1, -1.61468768441708447952e3
+_TQ0, _TQ1, _TQ2 = 1.12811678491632931402e2, 2.23548839060100448583e3, 4.84406305325125486048e3
+
+
+@law
+def lane_tanh(x):
+    r""":math:`\tanh x` without branches (Cephes' tanh: a rational form below :math:`|x| = 0.625`,
+    :math:`1 - 2/(e^{2|x|} + 1)` above, :math:`\pm1` beyond :math:`|x| = 20`); NaN stays NaN."""
+    ax = min(abs(x), 20.0)
+    z = x * x
+    small = x + x * z * (((_TP0 * z + _TP1) * z + _TP2) / (((z + _TQ0) * z + _TQ1) * z + _TQ2))
+    big = 1.0 - 2.0 / (lane_exp(2.0 * ax) + 1.0)
+    r = small if ax < 0.625 else (big if x > 0.0 else -big)
+    return r if x == x else x
 
 
 @law

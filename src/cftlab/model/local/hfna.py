@@ -122,7 +122,7 @@ class HFNAParams(NamedTuple):
     rbf: RBFParams
 
 
-LANE_VALUES = 3   # per joint from `lanes`: s_hat, N o s_hat, and v - a_hat (the part of tau_2's v without a_hat)
+LANE_VALUES = 4   # per joint from `lanes`: s_hat, N o s_hat, v - a_hat (tau_2's v without a_hat), sgn(s_hat)
 
 
 @law
@@ -145,6 +145,7 @@ def lanes(P, E, ED, OUT, n):
         hi, lo = lane_sigp2(sk, P.p_hi, P.p_lo)
         OUT[2, j] = (-gam * edk * edk / D - P.p_lo * D * D * (w / tw if w != 0.0 else 0.0)
                      - (P.sigma4 * hi + P.eta4 * lo))
+        OUT[3, j] = smooth(sk, P.mode, P.width)
 
 
 @law
@@ -183,7 +184,7 @@ def control(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
             for j in range(m):
                 tk += c[j * d + k] * work[d + j]
             nn[k] = tk
-            tau1[k] = -tk - gain * smooth(y[k], P.mode, P.width)
+            tau1[k] = -tk - gain * (smooth(y[k], P.mode, P.width) if P.lyapunov else pre[3 * d + k])
             acc += abs(y[k])
         if t < P.t_adapt:  # adaptation not started
             for j in range(m * d + 1):
@@ -208,7 +209,7 @@ def control(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
     else:
         for k in range(d):
             nn[k] = 0.0
-            tau1[k] = -P.beta[i] * smooth(s[k], P.mode, P.width)
+            tau1[k] = -P.beta[i] * pre[3 * d + k]
         for j in range(m * d + 1):
             dc[j] = 0.0
 
