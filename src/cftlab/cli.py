@@ -895,8 +895,14 @@ def _hide_dask(argv: list[str]) -> None:
 
 def main() -> None:
     """Entry point of the ``cftlab`` script."""
+    import atexit
+    import gc
     import warnings
 
+    # At exit the interpreter's last garbage collections walk every object numba, llvmlite, pydantic and
+    # xarray made: 0.165 of the 0.21 s a warm `cftlab run paper` spent after its last line. Everything is
+    # written and closed by then, so the collector is told those objects stay (the OS frees the memory).
+    atexit.register(gc.freeze)
     warnings.showwarning = _one_line_warning
     _hide_dask(sys.argv)
     app(prog_name="cftlab")
