@@ -899,13 +899,21 @@ def main() -> None:
     import gc
     import warnings
 
-    # At exit the interpreter's last garbage collections walk every object numba, llvmlite, pydantic and
-    # xarray made: 0.165 of the 0.21 s a warm `cftlab run paper` spent after its last line. Everything is
-    # written and closed by then, so the collector is told those objects stay (the OS frees the memory).
+    # The cyclic garbage collector walked the objects numba, llvmlite, pydantic and xarray create while they
+    # are imported (numba's typing registries: thousands of templates), and again at exit: a warm
+    # `cftlab run paper` spent 0.165 s in the interpreter's last collections after its last line, and about
+    # 0.1 s in collections during its imports. A command makes few cycles, so it collects rarely (the first
+    # generation after 50,000 allocations instead of 700), and at exit, when everything is written and
+    # closed, the collector is told the objects stay (the OS frees the memory).
+    threshold = gc.get_threshold()
+    gc.set_threshold(50_000, 20, 100)
     atexit.register(gc.freeze)
     warnings.showwarning = _one_line_warning
     _hide_dask(sys.argv)
-    app(prog_name="cftlab")
+    try:
+        app(prog_name="cftlab")
+    finally:
+        gc.set_threshold(*threshold)
 
 
 if __name__ == "__main__":  # pragma: no cover
