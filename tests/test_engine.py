@@ -10,6 +10,7 @@ from importlib import resources
 
 import numpy as np
 import pytest
+import xarray as xr
 
 import cftlab as cft
 from cftlab.errors import ScenarioError, SimulationDiverged
@@ -122,6 +123,41 @@ def test_divergence_is_reported_alike_in_every_threading_mode():
         msgs.append(str(exc.value))
     assert msgs[0] == msgs[1]
     assert "diverged at t = " in msgs[0]
+
+
+def test_divergence_inside_a_chunk_of_robots_mode_is_found_at_its_step(tmp_path):
+    """Robots mode runs each block of robots through a chunk of steps at once. A blow-up in the middle of a
+    chunk (here at step 171, robot 305, on the last thread's share) is found at its step: the chunk is put back
+    and run again step by step. The message and the records streamed before it equal serial mode's."""
+    sc = generate(8, 40, seed=1, t_end=0.1).with_overrides({"initial.qd": [-1e3, 1e3],
+                                                            "simulation.stability_check": False})
+    msgs, parts = [], []
+    for mode in ("serial", "robots"):
+        path = tmp_path / f"{mode}.nc"
+        with pytest.raises(SimulationDiverged) as exc:
+            cft.simulate(sc, seed=0, progress=False, mode=mode, stream_to=path)
+        msgs.append(str(exc.value))
+        with xr.open_dataset(path) as ds:
+            parts.append({k: ds[k].values for k in ("q", "xhat", "tau")})
+    assert msgs[0] == msgs[1]
+    assert "t = 0.0342 s" in msgs[0] and "robot 305" in msgs[0], msgs[0]
+    assert parts[0]["q"].shape[0] >= 2
+    for k in parts[0]:
+        np.testing.assert_array_equal(parts[0][k], parts[1][k])
+
+
+@pytest.mark.parametrize("integrator", ["rk4", "rkc10"])
+def test_robots_mode_chunks_do_not_align_with_records(integrator):
+    """Chunks of steps in robots mode (10-50 steps) against a record every 7 steps and a horizon that is not a
+    whole number of chunks: bit-identical to serial mode."""
+    sc = generate(8, 40, seed=2, t_end=0.0534, dt=2e-4).with_overrides(
+        {"simulation.record_every": 7 * 2e-4, "simulation.integrator": integrator,
+         "simulation.stability_check": False})
+    res = cft.simulate(sc, seed=0, progress=False, mode="robots")
+    ser = cft.simulate(sc, seed=0, progress=False, mode="serial")
+    for k in ("q", "qd", "xhat", "tau", "s", "Khat_norm", "x0"):
+        np.testing.assert_array_equal(res.ds[k].values, ser.ds[k].values)
+    assert res.ds.sizes["time"] == 39
 
 
 def test_numpy_backend_is_a_clear_error():

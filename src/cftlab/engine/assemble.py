@@ -45,9 +45,12 @@ from .tableau import (
 
 __all__ = ["ADAPTIVE_STATE", "ROBOTS_MODE_MIN", "SIGNALS", "StateLayout", "System"]
 
-ROBOTS_MODE_MIN = 5000   # single samples of at least this many robots split their robots over threads
-                         # (set when threads met after every stage: 0.73x of serial at N = 1000; the pipelined
-                         # mode runs 1.85x serial at N = 10,000, and was not re-measured at N = 1000)
+ROBOTS_MODE_MIN = 100    # single samples of at least this many robots split their robots over threads (chunks of
+                         # steps, measured against serial on 2 cores: N = 100 1.35-1.5x, N = 300 1.8x,
+                         # N = 1000 1.9x, N = 10,000 2.0x; the paper's 10 robots are one block: 0.4x)
+ROBOTS_CHUNK_WORK = 20_000   # robots mode: steps per chunk ~ this / N (about 2 ms of work per chunk) ...
+ROBOTS_CHUNK_STEPS = (10, 50)   # ... within these bounds ...
+ROBOTS_CHUNK_BYTES = 64 << 20   # ... and within this much memory for a chunk's observer stage states
 
 Arr = NDArray[np.float64]
 SIGNALS = ("s", "e_hat", "ed_hat", "tau", "tau1", "tau2", "psi", "F", "eps", "e", "ed", "xtilde", "vtilde", "atilde")
@@ -212,6 +215,9 @@ EQM = PE.qm"""
 _STEPS = """\
 r0 = (k0 + stride - 1) // stride
 FAIL[b] = -1
+m_ = 0
+keep = False
+BK = x
 for kk in range(k0, k1):
     t0 = kk * h
     @STEP_START@
@@ -221,9 +227,11 @@ for kk in range(k0, k1):
     bad = obad
     lo = 0
     hi = N
+    ka = kk
+    kb = kk + 1
     @LOCAL_PASS@
     if want:
-        G = GS[0]
+        G = GS[0, 0]
         @RECORD_LEAD@
     if bad != 0.0 or not math.isfinite(bad):
         FAIL[b] = kk + 1
@@ -242,27 +250,27 @@ if FAIL[b] < 0 and final and k1 % stride == 0:
     @RECORD@
 """
 
-# The observer layer of step kk through every stage, then its update: its stage states into YS (stage 0: a copy
-# of x's), the leaders and disturbances of each stage into GS, DS; obad is non-zero or NaN if an entry of the
-# update is not finite
+# The observer layer of step kk through every stage, then its update: its stage states into YS[m_] (stage 0: a
+# copy of x's), the leaders and disturbances of each stage into GS[m_], DS[m_] (m_: the step's place in a chunk
+# of steps); obad is non-zero or NaN if an entry of the update is not finite
 _OBS_STAGES = """\
 for j in range(oxi, oxi + 3 * N * D):
-    YS[0, j] = x[j]
+    YS[m_, 0, j] = x[j]
 for st in range(S):
     ts = t0 + Cc[st] * h
-    G = GS[st]
-    dist = DS[st]
+    G = GS[m_, st]
+    dist = DS[m_, st]
     if st > 0 and Cc[st] == Cc[st - 1]:   # a stage at the previous one's time (RK4's second and third)
         for kq in range(K):
             for rr in range(3):
                 for k in range(D):
-                    G[kq, rr, k] = GS[st - 1, kq, rr, k]
+                    G[kq, rr, k] = GS[m_, st - 1, kq, rr, k]
     else:
         leaders_at(PL, ts, G)
     dist_law(PD, ts, dist)
     if st > 0:
-        combine_range(oxi, oxi + 3 * N * D, x, KS, YS[st], st, hA)
-    Y = YS[st]
+        combine_range(oxi, oxi + 3 * N * D, x, KS, YS[m_, st], st, hA)
+    Y = YS[m_, st]
     DY = KS[st]
     @GATHER@
     for i in range(N):
@@ -270,10 +278,13 @@ for st in range(S):
 obad = update_range(oxi, oxi + 3 * N * D, x, KS, hB)
 """
 
-# Robots lo..hi-1 through every stage of step kk, LB at a time. A block's local state is copied into XB (q, qd
-# (nb, D), then the controller's (nb, NC): one contiguous vector), its stage states YB = XB + sum_p hA[st, p] KB[p]
-# and its derivatives KB[st] stay in cache; then its record (at t0, before the update), its update, the copy
-# back into x and its projection
+# Robots lo..hi-1 through every stage of steps ka..kb-1, LB at a time, each block through all those steps before
+# the next block (a robot's local layer reads only its own state and its observer's stage states YS[kl - ka],
+# computed before for the whole chunk of steps). A block's local state is copied into XB (q, qd (nb, D), then the
+# controller's (nb, NC): one contiguous vector; with keep, also into the backup BK), its stage states
+# YB = XB + sum_p hA[st, p] KB[p] and its derivatives KB[st] stay in cache; per step its record (at t0, before the
+# update, from x: the block is written back to x first), its update and its projection; after the steps, or at
+# the first step whose update is not finite, the copy back into x
 _LOCAL_PASS = """\
 YB = KB[S]
 XB = KB[S + 1]
@@ -288,40 +299,60 @@ for i0 in range(lo, hi, LB):
         XB[lqd + j] = x[oqd + i0 * D + j]
     for j in range(nb * NC):
         XB[lc + j] = x[oc + i0 * NC + j]
-    for st in range(S):
-        ts = t0 + Cc[st] * h
-        G = GS[st]
-        dist = DS[st]
-        Y = YS[st]
-        wsig = want and st == 0
-        if st > 0:
-            combine_seg(XB, 0, KB, YB, 0, ml, st, hA)
-        YL = XB if st == 0 else YB
-        DL = KB[st]
-        @EVENTS_LOCAL@
-        for j0 in range(0, nb, LANES):
-            nl = min(LANES, nb - j0)
-            @LANES_BLOCK@
-            for l_ in range(nl):
-                iQ = j0 + l_
+    if keep:
+        for j in range(nb * D):
+            BK[oq + i0 * D + j] = XB[j]
+            BK[oqd + i0 * D + j] = XB[lqd + j]
+        for j in range(nb * NC):
+            BK[oc + i0 * NC + j] = XB[lc + j]
+    for kl in range(ka, kb):
+        t0 = kl * h
+        ml_ = kl - ka
+        want = (kl % stride) == 0
+        r = kl // stride - r0
+        for st in range(S):
+            ts = t0 + Cc[st] * h
+            G = GS[ml_, st]
+            dist = DS[ml_, st]
+            Y = YS[ml_, st]
+            wsig = want and st == 0
+            if st > 0:
+                combine_seg(XB, 0, KB, YB, 0, ml, st, hA)
+            YL = XB if st == 0 else YB
+            DL = KB[st]
+            @EVENTS_LOCAL@
+            for j0 in range(0, nb, LANES):
+                nl = min(LANES, nb - j0)
+                @LANES_BLOCK@
+                for l_ in range(nl):
+                    iQ = j0 + l_
+                    i = i0 + iQ
+                    ci = cl[i]
+                    @LOCAL_ROBOT@
+        if want:
+            if kb > ka + 1:
+                for j in range(nb * D):
+                    x[oq + i0 * D + j] = XB[j]
+                    x[oqd + i0 * D + j] = XB[lqd + j]
+                for j in range(nb * NC):
+                    x[oc + i0 * NC + j] = XB[lc + j]
+            Y = x
+            YX = YS[ml_, 0]
+            for i in range(i0, i0 + nb):
+                @RECORD_ROBOT@
+        bb = update_seg(XB, 0, KB, 0, ml, hB)
+        bad += bb
+        if bb == 0.0:
+            for iQ in range(nb):
                 i = i0 + iQ
-                ci = cl[i]
-                @LOCAL_ROBOT@
-    if want:
-        Y = x
-        YX = YS[0]
-        for i in range(i0, i0 + nb):
-            @RECORD_ROBOT@
-    bb = update_seg(XB, 0, KB, 0, ml, hB)
+                @PROJECT@
+        elif kb > ka + 1:
+            break
     for j in range(nb * D):
         x[oq + i0 * D + j] = XB[j]
         x[oqd + i0 * D + j] = XB[lqd + j]
     for j in range(nb * NC):
         x[oc + i0 * NC + j] = XB[lc + j]
-    bad += bb
-    if bb == 0.0:
-        for i in range(i0, i0 + nb):
-            @PROJECT@
 """
 
 # Integration state of a sample between calls of run_adaptive (columns of ST)
@@ -856,13 +887,14 @@ class System:
         robot = laws(_ROBOT)
         proj = self.has_projection
         project = "ctrl_project(PC, i, x, oc + i * NC)" if proj else "pass"
+        project_block = "ctrl_project(PC, i, XB, lc + iQ * NC)" if proj else "pass"
         gather = "if net:\n    gather(PE, b, iv, ts, Y, oxi, indptr, indices, N, 3 * D)" if events else "pass"
         obs_stages = _expand(_expand(_OBS_STAGES, "OBS_ROBOT", _robot_source(_OBS_ROBOT, ev)), "GATHER", gather)
         local = _expand(_LOCAL_PASS, "LOCAL_ROBOT", laws(_LOCAL_ROBOT))
         local = _expand(_expand(local, "LANES_BLOCK", self._lanes_block(ev)), "EVENTS_LOCAL",
                         _EVENTS_STAGE + "\nif noisy:\n    "
                         "measure(PE, b, iv, ts, YL, lq, lqd, i0, i0 + nb, i0, D)" if events else "pass")
-        local = _expand(_expand(local, "RECORD_ROBOT", record_robot), "PROJECT", project)
+        local = _expand(_expand(local, "RECORD_ROBOT", record_robot), "PROJECT", project_block)
         start, end = "pass", "pass"
         if events:   # the delay line and the packets (no-ops without delay or loss)
             start = ("if kk == 0:\n    remember(PE, b, 0, x, oxi, N * 3 * D)\n"
@@ -1271,29 +1303,38 @@ class System:
 
     def _run_robots(self, X: Arr, k0: int, k1: int, h: float, stride: int, final: bool, hA: Arr, hB: Arr, cc: Arr,
                     REC: Any, RSIG: Any, RLEAD: Arr, FAIL: Any, consts: tuple[Any, ...]) -> None:
-        """One sample, robots split over threads, layer by layer (the step loop of ``run_serial_core``), pipelined:
-        the observer layer of step k + 1 reads no robot state, so the calling thread computes it (and its update)
-        while the pool takes the robots through every stage of step k; then the calling thread takes its own
-        share of step k's robots. One barrier per step. The shares are balanced from the measured times."""
+        """One sample, robots split over threads, in chunks of steps (docs/design.md "Stepping the
+        hierarchy"). The observer layer reads no robot state and a robot's local layer reads only its own state
+        and its own observer's estimates, so the calling thread computes the observer of the next chunk (its stage
+        states for every step) while the pool takes its share of the robots through every step of this chunk;
+        then the calling thread takes its own share. One barrier per chunk; the shares are balanced from the
+        measured times. At a non-finite entry the chunk is restored (robots from the backup BK, the observer from
+        its stage state at the chunk's first step) and run again step by step by the serial loop, so the failure
+        is reported at its step exactly as in serial mode."""
         import time
         from concurrent.futures import ThreadPoolExecutor
 
         k = self.kernel
         x = X[0]
-        n = x.size
         lay = self.layout
         N, d = lay.n_robots, lay.dof
         S = len(hB)
         T = self.threads()
         K = len(self.leaders)
-        # two sets of the observer's stage arrays: step k's (read by the robots) and step k + 1's (being written)
-        bufs = [(np.empty((S, n)), np.empty((S, n)), np.zeros((S, K, 3, d)), np.zeros((S, d))) for _ in range(2)]
+        no = lay.oc   # the observer's stage states are entries oxi..oc-1: rows of oc entries suffice
+        lo_m, hi_m = ROBOTS_CHUNK_STEPS
+        m = min(hi_m, max(lo_m, ROBOTS_CHUNK_WORK // N), ROBOTS_CHUNK_BYTES // (8 * S * no), k1 - k0)
+        m = max(1, m)
+        # two sets of the observer's per-step stage arrays: this chunk's (read by the robots) and the next one's
+        bufs = [(np.empty((m, S, no)), np.zeros((m, S, K, 3, d)), np.zeros((m, S, d))) for _ in range(2)]
+        KS = np.empty((S, no))
+        BK = np.empty_like(x)
         SG = np.zeros((N, len(SIGNALS), d))
         G = np.zeros((K, 3, d))
         r0 = -(-k0 // stride)
-        ox = slice(lay.oxi, lay.oxi + 3 * N * d)
+        ox = slice(lay.oxi, lay.oc)
         lb = LOCAL_BLOCK
-        t_obs = 0.0                  # running estimates: the observer's time per step, and each thread's time per robot
+        t_obs = 0.0                  # running estimates: the observer's time per chunk, each thread's time per robot
         c = [1.0] * T
 
         def shares() -> list[int]:
@@ -1308,47 +1349,50 @@ class System:
                 bounds.append(min(N, max(bounds[-1], round(acc / lb) * lb)))
             return [*bounds, N]
 
-        def obs(kk: int, buf: Any) -> float:
-            KS, YS, GS, DS = buf
-            return k.obs_stages(kk, h, x, KS, YS, GS, DS, hA, hB, cc, *consts)
+        def obs(ka: int, buf: Any) -> float:
+            return k.obs_steps(ka, min(ka + m, k1), h, x, KS, *buf, hA, hB, cc, *consts)
 
-        def robots(lo: int, hi: int, kk: int, buf: Any, want: bool, r: int) -> tuple[float, float]:
+        def robots(lo: int, hi: int, ka: int, buf: Any) -> tuple[float, float]:
             t = time.perf_counter()
-            bad = k.local_range(lo, hi, kk, h, want, r, x, buf[1], buf[2], buf[3], hA, hB, cc, SG, REC, RSIG,
+            bad = k.local_steps(lo, hi, ka, min(ka + m, k1), h, stride, r0, x, BK, *buf, hA, hB, cc, SG, REC, RSIG,
                                 *consts) if hi > lo else 0.0
             return bad, time.perf_counter() - t
 
-        obad = obs(k0, bufs[k0 % 2]) if k1 > k0 else 0.0
+        obad = obs(k0, bufs[0]) if k1 > k0 else 0.0
         with ThreadPoolExecutor(max(T - 1, 1)) as pool:
-            for kk in range(k0, k1):
-                cur, nxt = bufs[kk % 2], bufs[(kk + 1) % 2]
-                want = kk % stride == 0
-                r = kk // stride - r0
+            for ci, ka in enumerate(range(k0, k1, m)):
+                kb = min(ka + m, k1)
+                cur, nxt = bufs[ci % 2], bufs[(ci + 1) % 2]
                 bd = shares()
-                futs = [pool.submit(robots, bd[j], bd[j + 1], kk, cur, want, r) for j in range(1, T)]
+                futs = [pool.submit(robots, bd[j], bd[j + 1], ka, cur) for j in range(1, T)]
                 t = time.perf_counter()
-                nobad = obs(kk + 1, nxt) if kk + 1 < k1 else 0.0
+                nobad = obs(kb, nxt) if kb < k1 else 0.0
                 t_o = time.perf_counter() - t
-                bad, t_0 = robots(bd[0], bd[1], kk, cur, want, r)
+                bad, t_0 = robots(bd[0], bd[1], ka, cur)
                 bad += obad
                 done = [f.result() for f in futs]
                 bad += sum(v for v, _ in done)
                 # the estimates: the observer's time, and each thread's time per robot
-                t_obs = 0.8 * t_obs + 0.2 * t_o if kk > k0 else t_o
+                t_obs = 0.8 * t_obs + 0.2 * t_o if ci else t_o
                 for j, tj in enumerate([t_0, *(v for _, v in done)]):
                     if bd[j + 1] - bd[j] >= lb:
                         cj = tj / (bd[j + 1] - bd[j])
-                        c[j] = 0.8 * c[j] + 0.2 * cj if kk > k0 else cj
-                if want:
-                    RLEAD[r] = cur[2][0]
+                        c[j] = 0.8 * c[j] + 0.2 * cj if ci else cj
                 if bad != 0.0 or not math.isfinite(bad):
-                    FAIL[0] = kk + 1
-                    if kk + 1 < k1:   # the observer ran one step ahead: back to its state after step kk
-                        x[ox] = nxt[1][0, ox]
+                    # back to the chunk's start (the observer ran one chunk ahead), then step by step
+                    x[:lay.oxi], x[lay.oc:] = BK[:lay.oxi], BK[lay.oc:]
+                    x[ox] = cur[0][0, 0, ox]
+                    off = -(-ka // stride) - r0
+                    fl = np.full(1, -1, dtype=np.int64)
+                    k.run_serial(X, ka, k1, h, stride, final, hA, hB, cc, REC[off:], RSIG[off:], RLEAD[off:], fl,
+                                 *consts)
+                    FAIL[0] = fl[0]
                     return
+                for kk in range(-(-ka // stride) * stride, kb, stride):
+                    RLEAD[kk // stride - r0] = cur[1][kk - ka, 0]
                 obad = nobad
             if final and k1 % stride == 0:
-                k.eval_range(0, N, k1 * h, x, bufs[0][0][0], SG, True, G, *consts)
+                k.eval_range(0, N, k1 * h, x, np.empty(x.size), SG, True, G, *consts)
                 k.record_one(k1 // stride - r0, 0, x, SG, G, REC, RSIG, RLEAD, *consts[:5], consts[11])
 
     # ------------------------------------------------------------------ initial state and errors
