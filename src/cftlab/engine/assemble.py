@@ -1032,13 +1032,12 @@ class System:
             return max(1, os.cpu_count() or 1)
 
     def choose_mode(self, batch: int) -> str:
-        """``serial``, ``samples`` (threads own whole samples) or ``robots`` (threads share the robots of one
-        large sample, stage by stage). The kernels release the GIL and idle threads wait passively, so a loaded
-        machine degrades to one core instead of spinning."""
-        if self.threads() < 2:
-            return "serial"
+        """``serial``, ``samples`` (threads own whole samples) or ``robots`` (one sample of at least
+        ``ROBOTS_MODE_MIN`` robots in chunks of steps, its robots shared by the threads; on one thread the chunks
+        alone are 3-5 % faster than serial for N = 1,000-10,000). The kernels release the GIL and idle threads wait
+        passively, so a loaded machine degrades to one core instead of spinning."""
         if batch >= 2:
-            return "samples"
+            return "samples" if self.threads() >= 2 else "serial"
         if self.events is not None and self.events.network:   # the delay line lives in the serial step loop
             return "serial"
         return "robots" if self.n_robots >= ROBOTS_MODE_MIN else "serial"
