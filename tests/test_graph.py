@@ -52,6 +52,17 @@ def test_good_graph_passes():
     Topology.from_edges(**good()).check()
 
 
+def test_passed_graphs_are_remembered_by_content_only():
+    """check() remembers a graph that passed: the same content gives the same report without checking again;
+    a graph that differs in one weight, one pinning or one cluster is checked afresh and fails."""
+    a = Topology.from_edges(**good()).check()
+    assert Topology.from_edges(**good()).check() is a
+    for change in (dict(edges=[(0, 1, 1.0), (2, 3, 1.0), (0, 2, 1.0), (1, 2, -0.5)]), dict(pinned={0: 1.0}),
+                   dict(clusters=[[0, 1, 3], [2, 3]])):
+        with pytest.raises(TopologyError):
+            Topology.from_edges(**(good() | change)).check()
+
+
 @pytest.mark.parametrize(("change", "pattern"), [
     (dict(clusters=[[0, 1], [2]]), r"robot 3 is in no cluster"),
     (dict(clusters=[[0, 1, 3], [2, 3]]), r"robot 3 is in more than one cluster \(0, 1\)"),
