@@ -160,6 +160,21 @@ def test_robots_mode_chunks_do_not_align_with_records(integrator):
     assert res.ds.sizes["time"] == 39
 
 
+@pytest.mark.parametrize("which", ["generated", "paper-faults"])
+def test_observer_rows_alone_equal_the_whole_evaluation(which):
+    """obs_rhs (the observer layer alone, for the stability check's Arnoldi iteration on the observer block)
+    gives exactly the observer rows of the whole right-hand side, with events (packet loss, delay) too."""
+    sc = generate(4, 30, seed=5) if which == "generated" else cft.load_scenario("paper-faults")
+    m = sc.build()
+    lay = m.layout
+    rng = np.random.default_rng(1)
+    X = m.initial_state(*sc.sample_initial(0))[None] + 0.3 * rng.standard_normal((3, lay.size))
+    for t in (0.0, 1.7, 6.3):
+        DX = np.zeros_like(X)
+        m.kernel.obs_rhs(t, X, DX, *m._consts())
+        np.testing.assert_array_equal(DX[:, lay.oxi:lay.oc], m.rhs(t, X)[:, lay.oxi:lay.oc])
+
+
 def test_numpy_backend_is_a_clear_error():
     with pytest.raises(ScenarioError, match=r"^simulation\.backend = 'numpy': the numpy engine was removed"):
         cft.load_scenario("paper", ["simulation.backend='numpy'"])

@@ -930,6 +930,7 @@ class System:
         src = _expand(src, "ADAPTIVE", _expand(_expand(_ADAPTIVE, "RECORD_AT", _RECORD_AT), "FIRST_STAGE",
                                                _FIRST_STAGE))
         src = _expand(_expand(src, "OBS_STAGES", obs_stages), "LOCAL_PASS", local)
+        src = _expand(_expand(src, "GATHER", gather), "OBS_ROBOT", _robot_source(_OBS_ROBOT, ev))
         src = _expand(src, "ROBOT", robot)
         src = _expand(src, "RECORD", record)
         src = _expand(src, "SCRATCH", _SCRATCH + (_LANE_SCRATCH if self.has_lanes else ""))
@@ -1146,7 +1147,8 @@ class System:
 
         * the local blocks exactly, from 2d + n_c batched finite differences (component c of every robot at
           once: no robot's local layer sees another's), then the eigenvalues of the blocks in decreasing
-          order of their infinity norm until that bound falls below the k-th largest modulus found;
+          order of a bound on their spectral radius (the least of the infinity, one and Frobenius norms) until
+          that bound falls below the k-th largest modulus found;
         * the observer block densely when it has at most 240 entries, else by Arnoldi iteration
           (``scipy.sparse.linalg.eigs``) restricted to the ξ entries, falling back to power iteration.
 
@@ -1172,9 +1174,12 @@ class System:
             lam.append(self._observer_arnoldi(t, x, f0, eps, ox, k, h))
         Jl = self.local_jacobian(t, x, f0, eps)
         Jl = Jl[np.isfinite(Jl).all(axis=(1, 2))]
-        # blocks in decreasing order of their infinity norm, a bound on their spectral radius: stop when the
-        # next bound is below the k-th largest modulus found (exact; most blocks of a large network are skipped)
-        bound = np.abs(Jl).sum(axis=2).max(axis=1) if len(Jl) else np.zeros(0)
+        # blocks in decreasing order of a bound on their spectral radius (the least of the infinity, one and
+        # Frobenius norms): stop when the next bound is below the k-th largest modulus found (exact; most blocks
+        # of a large network are skipped: at N = 1,000 the 1-norm leaves 10 blocks above it, the infinity norm 148)
+        aJ = np.abs(Jl)
+        bound = (np.minimum.reduce([aJ.sum(axis=2).max(axis=1), aJ.sum(axis=1).max(axis=1),
+                                    np.sqrt((aJ * aJ).sum(axis=(1, 2)))]) if len(Jl) else np.zeros(0))
         order = np.argsort(-bound)
         for lo in range(0, len(order), 32):
             found = np.sort(np.abs(np.concatenate(lam)))[::-1]
@@ -1211,14 +1216,17 @@ class System:
 
         no = ox.size
 
-        def mv(v: Arr) -> Arr:
+        y = x[None].copy()
+        dy = np.empty_like(y)
+
+        def mv(v: Arr) -> Arr:   # the observer layer alone (it reads no robot state): 15 % of a whole evaluation
             v = np.asarray(v, dtype=float).reshape(-1)
             nv = float(np.linalg.norm(v))
             if nv == 0.0:
                 return np.zeros(no)
-            y = x.copy()
-            y[ox] += (eps / nv) * v
-            return (self.rhs(t, y)[ox] - f0[ox]) * (nv / eps)
+            y[0, ox] = x[ox] + (eps / nv) * v
+            self.kernel.obs_rhs(float(t), y, dy, *self._consts())
+            return (dy[0, ox] - f0[ox]) * (nv / eps)
 
         op = LinearOperator((no, no), matvec=mv, dtype=float)
         try:
