@@ -331,11 +331,7 @@ for i0 in range(lo, hi, LB):
                     @LOCAL_ROBOT@
         if want:
             if kb > ka + 1:
-                for j in range(nb * D):
-                    x[oq + i0 * D + j] = XB[j]
-                    x[oqd + i0 * D + j] = XB[lqd + j]
-                for j in range(nb * NC):
-                    x[oc + i0 * NC + j] = XB[lc + j]
+                @BLOCK_TO_X@
             Y = x
             YX = YS[ml_, 0]
             for i in range(i0, i0 + nb):
@@ -348,11 +344,16 @@ for i0 in range(lo, hi, LB):
                 @PROJECT@
         elif kb > ka + 1:
             break
-    for j in range(nb * D):
-        x[oq + i0 * D + j] = XB[j]
-        x[oqd + i0 * D + j] = XB[lqd + j]
-    for j in range(nb * NC):
-        x[oc + i0 * NC + j] = XB[lc + j]
+    @BLOCK_TO_X@
+"""
+
+# The block's local state from its vector XB back into x
+_BLOCK_TO_X = """\
+for j in range(nb * D):
+    x[oq + i0 * D + j] = XB[j]
+    x[oqd + i0 * D + j] = XB[lqd + j]
+for j in range(nb * NC):
+    x[oc + i0 * NC + j] = XB[lc + j]
 """
 
 # Integration state of a sample between calls of run_adaptive (columns of ST)
@@ -912,6 +913,7 @@ class System:
                         _EVENTS_STAGE + "\nif noisy:\n    "
                         "measure(PE, b, iv, ts, YL, lq, lqd, i0, i0 + nb, i0, D)" if events else "pass")
         local = _expand(_expand(local, "RECORD_ROBOT", record_robot), "PROJECT", project_block)
+        local = _expand(local, "BLOCK_TO_X", _BLOCK_TO_X)
         start, end = "pass", "pass"
         if events:   # the delay line and the packets (no-ops without delay or loss)
             start = ("if kk == 0:\n    remember(PE, b, 0, x, oxi, N * 3 * D)\n"
