@@ -1220,6 +1220,7 @@ class System:
 
         y = x[None].copy()
         dy = np.empty_like(y)
+        consts = self._consts()   # the parts' parameters (0.1 ms to gather: 30 % of a product at N = 1,000)
 
         def mv(v: Arr) -> Arr:   # the observer layer alone (it reads no robot state): 15 % of a whole evaluation
             v = np.asarray(v, dtype=float).reshape(-1)
@@ -1227,7 +1228,7 @@ class System:
             if nv == 0.0:
                 return np.zeros(no)
             y[0, ox] = x[ox] + (eps / nv) * v
-            self.kernel.obs_rhs(float(t), y, dy, *self._consts())
+            self.kernel.obs_rhs(float(t), y, dy, *consts)
             return (dy[0, ox] - f0[ox]) * (nv / eps)
 
         op = LinearOperator((no, no), matvec=mv, dtype=float)
