@@ -211,7 +211,7 @@ class Topology:
         non-singular (the cluster whose diagonal block is singular is named).
         """
         h = hashlib.blake2b(np.int64(self.n).tobytes(), digest_size=20)
-        for a in (self.src, self.dst, self.weight, self.pinning, self.cluster_of):
+        for a in (self.src, self.dst, self.weight, self.pinning):   # and the clusters (cluster_of follows)
             h.update(np.ascontiguousarray(a).tobytes())
         h.update(np.asarray([len(m) for m in self.clusters], dtype=np.int64).tobytes())
         h.update(np.asarray([i for m in self.clusters for i in m], dtype=np.int64).tobytes())

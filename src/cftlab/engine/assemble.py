@@ -1330,14 +1330,15 @@ class System:
 
     def _run_robots(self, X: Arr, k0: int, k1: int, h: float, stride: int, final: bool, hA: Arr, hB: Arr, cc: Arr,
                     REC: Any, RSIG: Any, RLEAD: Arr, FAIL: Any, consts: tuple[Any, ...]) -> None:
-        """One sample, robots split over threads, in chunks of steps (docs/design.md "Stepping the
-        hierarchy"). The observer layer reads no robot state and a robot's local layer reads only its own state
-        and its own observer's estimates, so the calling thread computes the observer of the next chunk (its stage
-        states for every step) while the pool takes its share of the robots through every step of this chunk;
-        then the calling thread takes its own share. One barrier per chunk; the shares are balanced from the
-        measured times. At a non-finite entry the chunk is restored (robots from the backup BK, the observer from
-        its stage state at the chunk's first step) and run again step by step by the serial loop, so the failure
-        is reported at its step exactly as in serial mode."""
+        """One sample, robots split over threads, in chunks of steps (docs/design.md "Chunks of steps").
+
+        The observer layer reads no robot state and a robot's local layer reads only its own state and its own
+        observer's estimates, so the calling thread computes the observer of the next chunk (its stage states
+        for every step) while the pool takes its share of the robots through every step of this chunk; then the
+        calling thread takes its own share. One barrier per chunk; the shares are balanced from the measured
+        times. At a non-finite entry the chunk is restored (robots from the backup BK, the observer from its
+        stage state at the chunk's first step) and run again step by step by the serial loop, so the failure is
+        reported at its step exactly as in serial mode."""
         import time
         from concurrent.futures import ThreadPoolExecutor
 

@@ -129,7 +129,8 @@ LANE_VALUES = 4   # per joint from `lanes`: s_hat, N o s_hat, v - a_hat (tau_2's
 def lanes(P, E, ED, OUT, n):
     """The sliding vector and the powers of eq. (6) for n joint entries at once (entries of several robots: SIMD
     lanes). ``E``, ``ED``: e_hat and its derivative; ``OUT[0]`` s_hat (eq. (5)), ``OUT[1]`` N o s_hat,
-    ``OUT[2]`` the terms of v other than a_hat. Branch-free powers (:func:`lane_absp`), so the loop vectorises.
+    ``OUT[2]`` the terms of v other than a_hat, ``OUT[3]`` sgn(s_hat) of the boundary layer (:func:`smooth`).
+    Branch-free powers (:func:`lane_absp`) and tanh, so the loop vectorises.
     """
     for j in range(n):
         ek = E[j]
