@@ -35,14 +35,15 @@ import numba as nb
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
-def mass_bias(P, Q, QD, M, H, C):
+def mass_bias(P, Q, QD, M, H, C, F):
     for r in range(Q.shape[0]):
-        mass(P, 0, Q[r], M[r])
+        @FEATURES@
+        mass(P, 0, Q[r], M[r]@F@)
         @BIAS@
 '''
-_BIAS_LAW = "bias(P, 0, Q[r], QD[r], H[r])"
-_BIAS_CORIOLIS = """coriolis(P, 0, Q[r], QD[r], C[r])
-gravity(P, 0, Q[r], H[r])
+_BIAS_LAW = "bias(P, 0, Q[r], QD[r], H[r]@F@)"
+_BIAS_CORIOLIS = """coriolis(P, 0, Q[r], QD[r], C[r]@F@)
+gravity(P, 0, Q[r], H[r]@F@)
 for k in range(Q.shape[1]):
     acc = H[r, k]
     for j in range(Q.shape[1]):
@@ -71,12 +72,16 @@ def _compiled_eval(robot, S: int, repeat: int, seed: int = 0) -> tuple[list[floa
     laws = type(robot).laws
     body = _BIAS_LAW if "bias" in laws else _BIAS_CORIOLIS
     src = _LOOP.replace("        @BIAS@", textwrap.indent(body, " " * 8))
-    ns = {k: v for k, v in laws.items() if k in ("mass", "bias", "coriolis", "gravity")}
+    nf = robot.n_features   # a robot's features law (its trigonometry), evaluated per state as the engine does
+    src = src.replace("@FEATURES@", "features(Q[r], 0, 1, F)" if nf else "pass")
+    src = src.replace("@F@", ", F[:, 0]" if nf else "")
+    ns = {k: v for k, v in laws.items() if k in ("mass", "bias", "coriolis", "gravity", "features")}
     mod = load_module(f"bench_dyn_{robot.kind}", src, ns)
     M, H, C = np.zeros((S, d, d)), np.zeros((S, d)), np.zeros((S, d, d))
     P = robot.params()
-    mod.mass_bias(P, Q[:2], QD[:2], M[:2], H[:2], C[:2])   # compile / load
-    walls = _times(lambda: mod.mass_bias(P, Q, QD, M, H, C), repeat)
+    F = np.zeros((max(robot.n_features, 1), 1))
+    mod.mass_bias(P, Q[:2], QD[:2], M[:2], H[:2], C[:2], F)   # compile / load
+    walls = _times(lambda: mod.mass_bias(P, Q, QD, M, H, C, F), repeat)
     return [w / S for w in walls], Q, QD
 
 

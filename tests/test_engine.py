@@ -127,9 +127,10 @@ def test_divergence_is_reported_alike_in_every_threading_mode():
 
 def test_divergence_inside_a_chunk_of_robots_mode_is_found_at_its_step(tmp_path):
     """Robots mode runs each block of robots through a chunk of steps at once. A blow-up in the middle of a
-    chunk (here at step 171, robot 305, on the last thread's share) is found at its step: the chunk is put back
-    and run again step by step. The message and the records streamed before it equal serial mode's."""
-    sc = generate(8, 40, seed=1, t_end=0.1).with_overrides({"initial.qd": [-1e3, 1e3],
+    chunk (here at step 141 of the chunk of steps 100-149, robot 305, on the last thread's share) is found at its
+    step: the chunk is put back and run again step by step. The message and the records streamed before it
+    equal serial mode's."""
+    sc = generate(8, 40, seed=1, t_end=0.1).with_overrides({"initial.qd": [-1.5e3, 1.5e3],
                                                             "simulation.stability_check": False})
     msgs, parts = [], []
     for mode in ("serial", "robots"):
@@ -140,7 +141,7 @@ def test_divergence_inside_a_chunk_of_robots_mode_is_found_at_its_step(tmp_path)
         with xr.open_dataset(path) as ds:
             parts.append({k: ds[k].values for k in ("q", "xhat", "tau")})
     assert msgs[0] == msgs[1]
-    assert "t = 0.0342 s" in msgs[0] and "robot 305" in msgs[0], msgs[0]
+    assert "t = 0.0282 s" in msgs[0] and "robot 305" in msgs[0], msgs[0]
     assert parts[0]["q"].shape[0] >= 2
     for k in parts[0]:
         np.testing.assert_array_equal(parts[0][k], parts[1][k])

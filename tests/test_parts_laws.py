@@ -14,6 +14,8 @@ from cftlab.model import leaders as ld
 from cftlab.model import observer as obs
 from cftlab.model.local import hfna, rbf
 from cftlab.model.powers import lane_absp, lane_exp, lane_log, lane_sigp2, lane_tanh, odd_parity, sigp, smooth
+from cftlab.model.robots import two_link
+from cftlab.model.trig import LANE_TRIG_RANGE, lane_sincos, sincos
 
 
 @nb.njit
@@ -29,6 +31,25 @@ def _call_smooth(x, mode, w):
 @nb.njit
 def _call_tanh(x):
     return np.array([lane_tanh(v) for v in x])
+
+
+@nb.njit
+def _call_sincos(x, libm):
+    S = np.empty_like(x)
+    C = np.empty_like(x)
+    for j in range(x.shape[0]):
+        if libm:
+            S[j], C[j] = sincos(x[j], True)
+        else:
+            S[j], C[j] = lane_sincos(x[j])
+    return S, C
+
+
+@nb.njit
+def _call_arm_features(Q):
+    F = np.zeros((4, Q.shape[0] // 2))
+    two_link.features(Q, 0, Q.shape[0] // 2, F)
+    return F
 
 
 @nb.njit
@@ -79,12 +100,53 @@ def test_branch_free_tanh_against_numpy():
     assert np.isnan(lim[4])
 
 
+def test_branch_free_sincos_against_numpy():
+    """lane_sincos (fdlibm's kernels after a Cody-Waite reduction by pi/2) within 2 ulps of numpy's sin and cos on
+    [-LANE_TRIG_RANGE, LANE_TRIG_RANGE]: dense near 0, at and next to multiples of pi/4 (quadrant and kernel
+    switches; next to a multiple of pi/2 the value is near 0, so this needs the reduction's tail), at random
+    points out to the range; odd and even; sin x = x below 1e-8; NaN and inf give NaN."""
+    rng = np.random.default_rng(3)
+    k = np.arange(-400, 401) * (np.pi / 4)
+    x = np.concatenate([np.linspace(-7, 7, 200_001), k, np.nextafter(k, np.inf), np.nextafter(k, -np.inf),
+                        rng.uniform(-LANE_TRIG_RANGE, LANE_TRIG_RANGE, 200_000), [LANE_TRIG_RANGE, -LANE_TRIG_RANGE],
+                        np.geomspace(1e-300, 1e-8, 50), [0.0, -0.0, 5e-324]])
+    S, C = _call_sincos(x, False)
+    for got, want in ((S, np.sin(x)), (C, np.cos(x))):
+        assert np.max(np.abs(got - want) / np.maximum(np.spacing(np.abs(want)), 5e-324)) <= 2.0
+    np.testing.assert_array_equal(_call_sincos(-x, False)[0], -S)
+    np.testing.assert_array_equal(_call_sincos(-x, False)[1], C)
+    tiny = np.geomspace(1e-300, 1e-8, 50)
+    np.testing.assert_array_equal(_call_sincos(tiny, False)[0], tiny)
+    bad = np.array([np.nan, np.inf, -np.inf])
+    assert np.isnan(_call_sincos(bad, False)[0]).all() and np.isnan(_call_sincos(bad, False)[1]).all()
+    big = np.array([2e5, -3.7e9, 1e300])   # beyond the range: the libm path is numpy's value
+    Sb, Cb = _call_sincos(big, True)
+    np.testing.assert_array_equal(Sb, np.sin(big))
+    np.testing.assert_array_equal(Cb, np.cos(big))
+
+
+def test_two_link_features_are_the_trigonometry_of_the_angles():
+    """The two-link arm's features law for a block of arms (the vectorised loop, then libm for an angle beyond
+    LANE_TRIG_RANGE): cos q1, sin q2, cos q2, cos(q1 + q2) against numpy, including arms far outside the range."""
+    rng = np.random.default_rng(4)
+    Q = rng.uniform(-10, 10, (13, 2))
+    Q[3] = [2.5e5, 0.3]
+    Q[8] = [0.1, -7e12]
+    F = _call_arm_features(Q.reshape(-1))
+    want = np.stack([np.cos(Q[:, 0]), np.sin(Q[:, 1]), np.cos(Q[:, 1]), np.cos(Q[:, 0] + Q[:, 1])])
+    np.testing.assert_allclose(F, want, rtol=0, atol=5e-16)
+    np.testing.assert_array_equal(F[:, [3, 8]], want[:, [3, 8]])
+
+
 def test_paper_deadzone_closed_form():
     P = act.Actuator().params()
     tau = np.linspace(-3, 3, 601)
     want = np.where(tau >= 0.5, (1 - 0.3 * np.sin(tau)) * (tau - 0.5),
                     np.where(tau <= -0.5, (0.8 - 0.2 * np.cos(tau)) * (tau + 0.5), 0.0))
     np.testing.assert_allclose(_call_act(P, tau), want, rtol=1e-15, atol=1e-15)
+    big = np.array([3e5, -3e5, 1e12])   # beyond the branch-free sine's range: glibc's, exactly
+    np.testing.assert_array_equal(_call_act(P, big), np.where(big > 0, (1 - 0.3 * np.sin(big)) * (big - 0.5),
+                                                              (0.8 - 0.2 * np.cos(big)) * (big + 0.5)))
     sat = act.Actuator(act.ActuatorConfig(saturation=1.0)).params()
     assert np.abs(_call_act(sat, tau)).max() == 1.0
     ideal = act.Actuator(act.ActuatorConfig(kind="none")).params()

@@ -214,12 +214,15 @@ def two_link_terms(arm, q, qd):
     M = np.zeros((*q.shape, 2))
     C = np.zeros((*q.shape, 2))
     G = np.zeros(q.shape)
+    F = np.zeros((TwoLinkArm.n_features, 1))
     for s in range(q.shape[0]):
         for i in range(q.shape[1]):
             qs, qds = np.ascontiguousarray(q[s, i]), np.ascontiguousarray(qd[s, i])
-            two_link.mass(P, i, qs, M[s, i])
-            two_link.coriolis(P, i, qs, qds, C[s, i])
-            two_link.gravity(P, i, qs, G[s, i])
+            two_link.features(qs, 0, 1, F)   # the arm's trigonometry, which its other laws read
+            f = np.ascontiguousarray(F[:, 0])
+            two_link.mass(P, i, qs, M[s, i], f)
+            two_link.coriolis(P, i, qs, qds, C[s, i], f)
+            two_link.gravity(P, i, qs, G[s, i], f)
     return M, C, G
 
 

@@ -86,9 +86,10 @@ for k in range(D):
     vh[k] = Y[bx + D + k]
     ah[k] = Y[bx + 2 * D + k]
     @E_HAT@
-nom_mass(PN, i, qm, M0)
+@FEATURES@
+nom_mass(PN, i, qm, M0@FN@)
 @NOM_BIAS@
-true_mass(PT, i, q, M)
+true_mass(PT, i, q, M@FT@)
 @TRUE_BIAS@
 for j in range(NC):
     cst[j] = YL[lc + iQ * NC + j]
@@ -150,12 +151,13 @@ if i >= inext:
         for k in range(D):
             @E_HAT_LANE@
     ctrl_lanes(PC, EB, EDB, PB, nl_ * D)
+    @FEATURES_LANE@
 l_ = i - i0_"""
 
-_BIAS_LAW = "{m}_bias({P}, i, {q}, {qd}, {h})"
+_BIAS_LAW = "{m}_bias({P}, i, {q}, {qd}, {h}{f})"
 _BIAS_CORIOLIS = """\
-{m}_coriolis({P}, i, {q}, {qd}, {C})
-{m}_gravity({P}, i, {q}, {h})
+{m}_coriolis({P}, i, {q}, {qd}, {C}{f})
+{m}_gravity({P}, i, {q}, {h}{f})
 for k in range(D):
     u0 = {h}[k]
     for j in range(D):
@@ -163,12 +165,12 @@ for k in range(D):
     {h}[k] = u0"""
 
 
-def _bias(robot: Any, m: str) -> str:
+def _bias(robot: Any, m: str, f: str) -> str:
     """The bias forces h = C(q, qd) qd + g(q) of the true (``m = "true"``, at the true state) or nominal model (at
     the measured state qm, qdm): its ``bias`` law, or composed from its ``coriolis`` and ``gravity`` laws
-    (docs/model.md §5)."""
+    (docs/model.md §5); ``f``: the features argument (", ft", or "" for a model without features)."""
     P, h, C, q, qd = ("PT", "ht", "C", "q", "qd") if m == "true" else ("PN", "hn", "C0", "qm", "qdm")
-    return (_BIAS_LAW if robot.has_bias_law() else _BIAS_CORIOLIS).format(m=m, P=P, h=h, C=C, q=q, qd=qd)
+    return (_BIAS_LAW if robot.has_bias_law() else _BIAS_CORIOLIS).format(m=m, P=P, h=h, C=C, q=q, qd=qd, f=f)
 
 
 _OBS_SUM = "PHI[c] += ldata[p_] * Y[jb + c]"
@@ -544,6 +546,9 @@ _SCRATCH = "\n".join([*(f"{v} = stack_array(D, 0)" for v in ("q", "qd", "qn", "q
 
 
 _LANE_SCRATCH = "\nEB = stack_array(@LD@, 0)\nEDB = stack_array(@LD@, 0)\nPB = stack_array(@NLV@, @LD@)"
+# the robot models' features (docs/model.md §5): a block's in FB, robot i's in ft (true model) and fn (nominal)
+_FEATURE_SCRATCH = ("\nFB = stack_array(@NFB@, LANES)\nft = stack_array(@NFB@, 0)\nFBN = stack_array(@NFB@, 1)\n"
+                    "fn = stack_array(@NFB@, 0)")
 
 
 def _expand(text: str, name: str, body: str) -> str:
@@ -818,7 +823,7 @@ class System:
             "step_accepted": step_accepted,
         }
         for m, laws in (("true", pl), ("nom", nl)):
-            for k in ("mass", "bias", "coriolis", "gravity"):
+            for k in ("mass", "bias", "coriolis", "gravity", "features"):
                 if k in laws:
                     ns[f"{m}_{k}"] = laws[k]
         if self.has_projection:
@@ -856,20 +861,44 @@ class System:
         copy = (f"for c_ in range({nlv}):\n    for k in range(D):\n"
                 f"        work[{off} + c_ * D + k] = PB[c_, l_ * D + k]")
         robot = _expand(robot, "E_HAT", "e[k] = EB[l_ * D + k]\ned[k] = EDB[l_ * D + k]")
-        return _expand(_expand(robot, "LANES", _expand(_LANES, "E_HAT_LANE", lane)), "LANE_COPY", copy)
+        lanes = _expand(_expand(_LANES, "E_HAT_LANE", lane), "FEATURES_LANE",
+                        "true_features(Y, oq + i * D, nl_, FB)" if self.plant.n_features else "pass")
+        return _expand(_expand(robot, "LANES", lanes), "LANE_COPY", copy)
+
+    def _features(self, lane: bool, ev: Any) -> tuple[str, str, str]:
+        """The robot models' features for robot i (docs/model.md §5): the code before its mass matrices, and the
+        last argument of the true and of the nominal model's laws ("" for a model without features). In a block
+        of lanes (``lane``) the true model's features were computed for the whole block, into FB[:, l_];
+        otherwise they are computed for the robot alone. A nominal model of the true one's kind shares them
+        when it is evaluated at the true angles (no events: qm is q); otherwise it has its own, at qm."""
+        nft, nfn = int(self.plant.n_features), int(self.nominal.n_features)
+        code, ft, fn = [], "", ""
+        if nft:
+            if not lane:
+                code.append("true_features(q, 0, 1, FB)")
+            code.append(f"for f_ in range({nft}):\n    ft[f_] = FB[f_, {'l_' if lane else 0}]")
+            ft = ", ft"
+        if nfn:
+            if nft and type(self.nominal) is type(self.plant) and not (ev is not None and ev.any):
+                fn = ", ft"
+            else:
+                code.append(f"nom_features(qm, 0, 1, FBN)\nfor f_ in range({nfn}):\n    fn[f_] = FBN[f_, 0]")
+                fn = ", fn"
+        return "\n".join(code) or "pass", ft, fn
 
     def _lanes_block(self, ev: Any) -> str:
         """The lane law of a block of the layered step loop (its robots i0..i0+nb-1, local state in YL at lq, lqd
         as robots 0..nb-1, the observer's stage state in Y); "pass" for a controller without one."""
+        feat = "true_features(YL, lq + j0 * D, nl, FB)" if self.plant.n_features else "pass"
         if not self.has_lanes:
-            return "pass"
+            return feat
         qm, qdm = "YL[lq + (j0 + l_) * D + k]", "YL[lqd + (j0 + l_) * D + k]"
         if ev is not None and ev.any:
             qm, qdm = f"(EQM[b, ii, k] if noisy else {qm})", f"(EQM[b, ii, D + k] if noisy else {qdm})"
         lane = _E_HAT.format(e="EB[l_ * D + k]", ed="EDB[l_ * D + k]", qm=qm, qdm=qdm, i="ii",
                              xh="Y[oxi + ii * 3 * D + k]", vh="Y[oxi + ii * 3 * D + D + k]")
         return _expand("for l_ in range(nl):\n    ii = i0 + j0 + l_\n    for k in range(D):\n        @E_HAT_LANE@\n"
-                       "ctrl_lanes(PC, EB, EDB, PB, nl * D)", "E_HAT_LANE", lane)
+                       "ctrl_lanes(PC, EB, EDB, PB, nl * D)\n" + feat, "E_HAT_LANE", lane)
 
     @property
     def has_projection(self) -> bool:
@@ -897,18 +926,20 @@ class System:
         ev = self.events
         events = ev is not None and ev.any
 
-        def laws(text: str) -> str:   # the bias forces, e_hat and the lanes, the events' hooks
-            text = _expand(text, "NOM_BIAS", _bias(self.nominal, "nom"))
-            text = _expand(text, "TRUE_BIAS", _bias(self.plant, "true"))
+        def laws(text: str, lane: bool) -> str:   # the features, bias forces, e_hat and the lanes, the events' hooks
+            feat, ft, fn = self._features(lane, ev)
+            text = _expand(text, "FEATURES", feat).replace("@FT@", ft).replace("@FN@", fn)
+            text = _expand(text, "NOM_BIAS", _bias(self.nominal, "nom", fn))
+            text = _expand(text, "TRUE_BIAS", _bias(self.plant, "true", ft))
             return _robot_source(self._lane_source(text, ev), ev)
 
-        robot = laws(_ROBOT)
+        robot = laws(_ROBOT, self.has_lanes)
         proj = self.has_projection
         project = "ctrl_project(PC, i, x, oc + i * NC)" if proj else "pass"
         project_block = "ctrl_project(PC, i, XB, lc + iQ * NC)" if proj else "pass"
         gather = "if net:\n    gather(PE, b, iv, ts, Y, oxi, indptr, indices, N, 3 * D)" if events else "pass"
         obs_stages = _expand(_expand(_OBS_STAGES, "OBS_ROBOT", _robot_source(_OBS_ROBOT, ev)), "GATHER", gather)
-        local = _expand(_LOCAL_PASS, "LOCAL_ROBOT", laws(_LOCAL_ROBOT))
+        local = _expand(_LOCAL_PASS, "LOCAL_ROBOT", laws(_LOCAL_ROBOT, True))
         local = _expand(_expand(local, "LANES_BLOCK", self._lanes_block(ev)), "EVENTS_LOCAL",
                         _EVENTS_STAGE + "\nif noisy:\n    "
                         "measure(PE, b, iv, ts, YL, lq, lqd, i0, i0 + nb, i0, D)" if events else "pass")
@@ -935,7 +966,9 @@ class System:
         src = _expand(_expand(src, "GATHER", gather), "OBS_ROBOT", _robot_source(_OBS_ROBOT, ev))
         src = _expand(src, "ROBOT", robot)
         src = _expand(src, "RECORD", record)
-        src = _expand(src, "SCRATCH", _SCRATCH + (_LANE_SCRATCH if self.has_lanes else ""))
+        nfb = max(self.plant.n_features, self.nominal.n_features)
+        src = _expand(src, "SCRATCH", _SCRATCH + (_LANE_SCRATCH if self.has_lanes else "")
+                      + (_FEATURE_SCRATCH.replace("@NFB@", str(nfb)) if nfb else ""))
         src = _expand(src, "PROJECT_ADAPTIVE", "if ctrl_project(PC, i, x, oc + i * NC):\n    moved = True" if proj
                       else "pass")
         src = _expand(src, "PROJECT", project)

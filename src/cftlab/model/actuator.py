@@ -22,6 +22,7 @@ from pydantic import Field, model_validator
 
 from ..engine.part import Config, Part, law
 from ..errors import RuleError
+from .trig import LANE_TRIG_RANGE, sincos
 
 __all__ = ["Actuator", "ActuatorConfig"]
 
@@ -62,13 +63,11 @@ class ActuatorParams(NamedTuple):
 
 @law
 def slope(c, tau):
-    r"""Slope function :math:`g(\tau)=c_0+c_s\sin\tau+c_c\cos\tau` (terms with a zero coefficient skipped)."""
-    sl = c[0]
-    if c[1] != 0.0:
-        sl += c[1] * math.sin(tau)
-    if c[2] != 0.0:
-        sl += c[2] * math.cos(tau)
-    return sl
+    r"""Slope function :math:`g(\tau)=c_0+c_s\sin\tau+c_c\cos\tau`, with both from one
+    :func:`~cftlab.model.trig.sincos` (branch-free for :math:`|\tau|\le` ``LANE_TRIG_RANGE``, glibc's beyond).
+    At N = 10,000 this is 10 % faster than glibc's sin or cos of the non-zero terms (docs/design.md, Speed)."""
+    sn, cs = sincos(tau, not (abs(tau) <= LANE_TRIG_RANGE))
+    return c[0] + c[1] * sn + c[2] * cs
 
 
 @law

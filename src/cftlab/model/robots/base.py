@@ -7,7 +7,13 @@ A robot model is a :class:`Robot` part whose laws are
   ``coriolis(P, i, q, qd, C)``: the Coriolis matrix :math:`C(q,\dot q)` (Property 2: :math:`\dot M-2C` skew), from
   which the engine composes :math:`h=C\dot q+g`;
 * ``gravity(P, i, q, g)``: the gravity vector :math:`g(q)`;
-* optionally ``solve(P, i, M, b, x)``: :math:`x=M^{-1}b` (default: Cholesky, :func:`cftlab.engine.linalg.spd_solve`).
+* optionally ``solve(P, i, M, b, x)``: :math:`x=M^{-1}b` (default: Cholesky, :func:`cftlab.engine.linalg.spd_solve`);
+* optionally ``features(Q, lo, n, F)``, with :attr:`Robot.n_features` > 0: quantities of the joint angles alone
+  (their sines and cosines) for n robots at once, robot ``l``'s angles at ``Q[lo + l d : lo + (l + 1) d]``, into
+  ``F[:, l]``. The engine evaluates it for a block of robots (a loop that vectorises when written without
+  branches, e.g. with :func:`cftlab.model.trig.lane_sincos`) and passes robot i's column as a last argument
+  ``f`` to ``mass``, ``bias``/``coriolis`` and ``gravity``. Since the features do not depend on the
+  parameters, a nominal model of the same kind, evaluated at the same angles, shares them.
 
 The methods :meth:`Robot.inertia`, :meth:`Robot.coriolis`, :meth:`Robot.gravity` and :meth:`Robot.bias`
 evaluate the *same* compiled laws on numpy arrays of shape ``(..., N, d)``. For a robot with a ``bias`` law,
@@ -34,15 +40,16 @@ import numba as nb
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
-def eval_terms(P, Q, QD, M, H, G):
+def eval_terms(P, Q, QD, M, H, G, F):
     for r in range(Q.shape[0]):
+        @FEATURES@
         for i in range(Q.shape[1]):
-            mass(P, i, Q[r, i], M[r, i])
+            mass(P, i, Q[r, i], M[r, i]@F@)
             @BIAS@
-            gravity(P, i, Q[r, i], G[r, i])
+            gravity(P, i, Q[r, i], G[r, i]@F@)
 '''
-_BIAS_LAW = "bias(P, i, Q[r, i], QD[r, i], H[r, i])"
-_BIAS_CORIOLIS = """coriolis(P, i, Q[r, i], QD[r, i], H[r, i])"""
+_BIAS_LAW = "bias(P, i, Q[r, i], QD[r, i], H[r, i]@F@)"
+_BIAS_CORIOLIS = """coriolis(P, i, Q[r, i], QD[r, i], H[r, i]@F@)"""
 
 
 class Robot(Part):
@@ -51,6 +58,8 @@ class Robot(Part):
     dof: int
     n_robots: int
     kind: ClassVar[str]
+    n_features: ClassVar[int] = 0
+    """Rows of the ``features`` law's output (0: the model has none, and its laws take no ``f``)."""
 
     @classmethod
     def dof_of(cls, cfg: object) -> int:
@@ -79,10 +88,13 @@ class Robot(Part):
         M = np.zeros((Q.shape[0], N, d, d))
         X = np.zeros((Q.shape[0], N, d) if has_bias else (Q.shape[0], N, d, d))
         G = np.zeros((Q.shape[0], N, d))
-        ns = {k: v for k, v in type(self).laws.items() if k in ("mass", "coriolis", "gravity", "bias")}
+        ns = {k: v for k, v in type(self).laws.items() if k in ("mass", "coriolis", "gravity", "bias", "features")}
+        nf = int(self.n_features)
         src = _EVAL_SOURCE.replace("@BIAS@", _BIAS_LAW if has_bias else _BIAS_CORIOLIS)
+        src = src.replace("@FEATURES@", "features(Q[r].reshape(-1), 0, Q.shape[1], F)" if nf else "pass")
+        src = src.replace("@F@", ", F[:, i]" if nf else "")
         mod = load_module(f"robot_{self.kind}".replace("-", "_"), src, ns)
-        mod.eval_terms(self.params(), Q, QD, M, X, G)
+        mod.eval_terms(self.params(), Q, QD, M, X, G, np.zeros((max(nf, 1), N)))
         return M.reshape(*lead, N, d, d), X.reshape(*lead, *X.shape[1:]), G.reshape(*lead, N, d)
 
     def inertia(self, q: Arr) -> Arr:

@@ -12,7 +12,6 @@ The model is the *corrected* one (every trigonometric argument a joint angle, :m
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Annotated, Any, ClassVar, NamedTuple
 
@@ -22,6 +21,7 @@ from pydantic import Field
 
 from ...engine.part import Config, law
 from ...errors import ConfigError, RuleError
+from ..trig import LANE_TRIG_RANGE, sincos
 from .base import Robot
 
 __all__ = ["TwoLinkArm", "TwoLinkConfig", "paper_parameters"]
@@ -47,9 +47,32 @@ class TwoLinkParams(NamedTuple):
 
 
 @law
-def mass(P, i, q, M):
-    """Mass matrix of robot i (docs/model.md eq. (5.1))."""
-    c2 = math.cos(q[1])
+def arm_trig(q1, q2, F, j, libm):
+    r""":math:`\cos q_1, \sin q_2, \cos q_2, \cos(q_1+q_2)` of one arm into ``F[:, j]``
+    (:func:`~cftlab.model.trig.sincos`)."""
+    F[0, j] = sincos(q1, libm)[1]
+    s2, c2 = sincos(q2, libm)
+    F[1, j] = s2
+    F[2, j] = c2
+    F[3, j] = sincos(q1 + q2, libm)[1]
+
+
+@law
+def features(Q, lo, n, F):
+    r"""The trigonometry of n arms whose joint angles are ``Q[lo + 2 j]``, ``Q[lo + 2 j + 1]``, into ``F[:, j]``
+    (:func:`arm_trig`): one loop without branches, which vectorises, then libm for an angle beyond
+    :data:`~cftlab.model.trig.LANE_TRIG_RANGE` (or not finite)."""
+    for j in range(n):
+        arm_trig(Q[lo + 2 * j], Q[lo + 2 * j + 1], F, j, False)
+    for j in range(n):
+        if not (abs(Q[lo + 2 * j]) + abs(Q[lo + 2 * j + 1]) <= LANE_TRIG_RANGE):
+            arm_trig(Q[lo + 2 * j], Q[lo + 2 * j + 1], F, j, True)
+
+
+@law
+def mass(P, i, q, M, f):
+    """Mass matrix of robot i (docs/model.md eq. (5.1)); ``f``: its :func:`features`."""
+    c2 = f[2]
     h12 = P.lam[i, 2] + P.lam[i, 1] * c2
     M[0, 0] = P.lam[i, 0] + 2.0 * P.lam[i, 1] * c2
     M[0, 1] = h12
@@ -58,9 +81,9 @@ def mass(P, i, q, M):
 
 
 @law
-def coriolis(P, i, q, qd, C):
+def coriolis(P, i, q, qd, C, f):
     """Coriolis matrix of robot i (docs/model.md eq. (5.1))."""
-    hs = P.lam[i, 1] * math.sin(q[1])
+    hs = P.lam[i, 1] * f[1]
     C[0, 0] = -hs * qd[1]
     C[0, 1] = -hs * (qd[0] + qd[1])
     C[1, 0] = hs * qd[0]
@@ -68,10 +91,10 @@ def coriolis(P, i, q, qd, C):
 
 
 @law
-def gravity(P, i, q, G):
+def gravity(P, i, q, G, f):
     """Gravity vector of robot i (docs/model.md eq. (5.1))."""
-    g2 = P.g * P.lam[i, 4] * math.cos(q[0] + q[1])
-    G[0] = P.g * P.lam[i, 3] * math.cos(q[0]) + g2
+    g2 = P.g * P.lam[i, 4] * f[3]
+    G[0] = P.g * P.lam[i, 3] * f[0] + g2
     G[1] = g2
 
 
@@ -114,8 +137,10 @@ class TwoLinkArm(Robot):
 
     kind = "two_link"
     dof = 2
+    n_features = 4
     Config = TwoLinkConfig
-    laws: ClassVar[dict[str, Any]] = {"mass": mass, "coriolis": coriolis, "gravity": gravity, "solve": solve}
+    laws: ClassVar[dict[str, Any]] = {"features": features, "mass": mass, "coriolis": coriolis, "gravity": gravity,
+                                      "solve": solve}
 
     def __init__(self, lam: ArrayLike, g: float = 9.8) -> None:
         lam = np.atleast_2d(np.asarray(lam, dtype=float))
