@@ -53,10 +53,12 @@ def test_good_graph_passes():
 
 
 def test_passed_graphs_are_remembered_by_content_only():
-    """check() remembers a graph that passed: the same content gives the same report without checking again;
-    a graph that differs in one weight, one pinning or one cluster is checked afresh and fails."""
+    """check() remembers a graph that passed: the same content gives the same report (read-only) without checking
+    again; a graph that differs in one weight, one pinning or one cluster is checked afresh and fails."""
     a = Topology.from_edges(**good()).check()
     assert Topology.from_edges(**good()).check() is a
+    with pytest.raises(ValueError, match="read-only"):   # the shared report cannot be changed by one caller
+        a.eigenvalues[0] = 0.0
     for change in (dict(edges=[(0, 1, 1.0), (2, 3, 1.0), (0, 2, 1.0), (1, 2, -0.5)]), dict(pinned={0: 1.0}),
                    dict(clusters=[[0, 1, 3], [2, 3]])):
         with pytest.raises(TopologyError):

@@ -15,7 +15,7 @@ from cftlab.model import observer as obs
 from cftlab.model.local import hfna, rbf
 from cftlab.model.powers import lane_absp, lane_exp, lane_log, lane_sigp2, lane_tanh, odd_parity, sigp, smooth
 from cftlab.model.robots import two_link
-from cftlab.model.trig import LANE_TRIG_RANGE, lane_sincos, sincos
+from cftlab.model.trig import LANE_TRIG_RANGE, lane_sincos, libm_sincos, sincos
 
 
 @nb.njit
@@ -34,14 +34,16 @@ def _call_tanh(x):
 
 
 @nb.njit
-def _call_sincos(x, libm):
+def _call_sincos(x, which):
     S = np.empty_like(x)
     C = np.empty_like(x)
     for j in range(x.shape[0]):
-        if libm:
-            S[j], C[j] = sincos(x[j], True)
-        else:
+        if which == 0:
             S[j], C[j] = lane_sincos(x[j])
+        elif which == 1:
+            S[j], C[j] = libm_sincos(x[j])
+        else:
+            S[j], C[j] = sincos(x[j])
     return S, C
 
 
@@ -110,19 +112,23 @@ def test_branch_free_sincos_against_numpy():
     x = np.concatenate([np.linspace(-7, 7, 200_001), k, np.nextafter(k, np.inf), np.nextafter(k, -np.inf),
                         rng.uniform(-LANE_TRIG_RANGE, LANE_TRIG_RANGE, 200_000), [LANE_TRIG_RANGE, -LANE_TRIG_RANGE],
                         np.geomspace(1e-300, 1e-8, 50), [0.0, -0.0, 5e-324]])
-    S, C = _call_sincos(x, False)
+    S, C = _call_sincos(x, 0)
     for got, want in ((S, np.sin(x)), (C, np.cos(x))):
         assert np.max(np.abs(got - want) / np.maximum(np.spacing(np.abs(want)), 5e-324)) <= 2.0
-    np.testing.assert_array_equal(_call_sincos(-x, False)[0], -S)
-    np.testing.assert_array_equal(_call_sincos(-x, False)[1], C)
+    np.testing.assert_array_equal(_call_sincos(-x, 0)[0], -S)
+    np.testing.assert_array_equal(_call_sincos(-x, 0)[1], C)
     tiny = np.geomspace(1e-300, 1e-8, 50)
-    np.testing.assert_array_equal(_call_sincos(tiny, False)[0], tiny)
+    np.testing.assert_array_equal(_call_sincos(tiny, 0)[0], tiny)
     bad = np.array([np.nan, np.inf, -np.inf])
-    assert np.isnan(_call_sincos(bad, False)[0]).all() and np.isnan(_call_sincos(bad, False)[1]).all()
-    big = np.array([2e5, -3.7e9, 1e300])   # beyond the range: the libm path is numpy's value
-    Sb, Cb = _call_sincos(big, True)
-    np.testing.assert_array_equal(Sb, np.sin(big))
-    np.testing.assert_array_equal(Cb, np.cos(big))
+    assert np.isnan(_call_sincos(bad, 0)[0]).all() and np.isnan(_call_sincos(bad, 0)[1]).all()
+    big = np.array([2e5, -3.7e9, 1e300])   # beyond the range: glibc's, which is numpy's value
+    for which in (1, 2):
+        Sb, Cb = _call_sincos(big, which)
+        np.testing.assert_array_equal(Sb, np.sin(big))
+        np.testing.assert_array_equal(Cb, np.cos(big))
+    # the scalar callers' sincos: the branch-free values within the range, glibc's beyond, NaN for NaN
+    np.testing.assert_array_equal(_call_sincos(x, 2)[0], S)
+    assert np.isnan(_call_sincos(bad, 2)[0]).all()
 
 
 def test_two_link_features_are_the_trigonometry_of_the_angles():

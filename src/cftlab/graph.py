@@ -40,7 +40,8 @@ class TopologyReport:
     eig_min_real : float
         Smallest real part of the eigenvalues of L + B (docs/model.md §2).
     eigenvalues : ndarray or None
-        All eigenvalues of L + B for graphs with at most 2,000 robots, else None.
+        All eigenvalues of L + B for graphs with at most 2,000 robots, else None (read-only: a graph that
+        passed is not checked again, and every later check returns this report).
     """
 
     n_robots: int
@@ -349,6 +350,8 @@ class Topology:
                 diag = blk.diagonal()  # triangular-ish blocks: diagonal as an estimate
                 eig_min = min(eig_min, float(diag.min()))
         eigs = np.concatenate(all_eigs) if len(all_eigs) == K and self.n <= 2000 else None
+        if eigs is not None:
+            eigs.setflags(write=False)   # check() hands the same report to every caller of a graph that passed
         return TopologyReport(self.n, K, self.n_edges, int(inter.sum()), order, eig_min, eigs)
 
     def to_networkx(self):  # -> networkx.DiGraph

@@ -22,7 +22,7 @@ from pydantic import Field, model_validator
 
 from ..engine.part import Config, Part, law
 from ..errors import RuleError
-from .trig import LANE_TRIG_RANGE, sincos
+from .trig import sincos
 
 __all__ = ["Actuator", "ActuatorConfig"]
 
@@ -64,9 +64,9 @@ class ActuatorParams(NamedTuple):
 @law
 def slope(c, tau):
     r"""Slope function :math:`g(\tau)=c_0+c_s\sin\tau+c_c\cos\tau`, with both from one
-    :func:`~cftlab.model.trig.sincos` (branch-free for :math:`|\tau|\le` ``LANE_TRIG_RANGE``, glibc's beyond).
+    :func:`~cftlab.model.trig.sincos` (branch-free up to :math:`|\tau|=10^5`, glibc's beyond).
     At N = 10,000 this is 10 % faster than glibc's sin or cos of the non-zero terms (docs/design.md, Speed)."""
-    sn, cs = sincos(tau, not (abs(tau) <= LANE_TRIG_RANGE))
+    sn, cs = sincos(tau)
     return c[0] + c[1] * sn + c[2] * cs
 
 
@@ -75,10 +75,9 @@ def actuate(P, tau):
     r""":math:`\psi(\tau)` of one torque component."""
     out = tau
     if P.deadzone:
-        if tau - P.delta_h >= 0.0:
-            out = slope(P.right, tau) * (tau - P.delta_h)
-        elif tau - P.delta_l <= 0.0:
-            out = slope(P.left, tau) * (tau - P.delta_l)
+        right = tau - P.delta_h >= 0.0
+        if right or tau - P.delta_l <= 0.0:   # one slope in the code: it is inlined at every robot loop
+            out = slope(P.right if right else P.left, tau) * (tau - (P.delta_h if right else P.delta_l))
         else:
             out = 0.0 * tau  # 0 inside the deadzone; a NaN torque stays NaN (and is reported, not hidden)
     if out > P.limit:

@@ -21,7 +21,7 @@ from pydantic import Field
 
 from ...engine.part import Config, law
 from ...errors import ConfigError, RuleError
-from ..trig import LANE_TRIG_RANGE, sincos
+from ..trig import LANE_TRIG_RANGE, lane_sincos, libm_sincos
 from .base import Robot
 
 __all__ = ["TwoLinkArm", "TwoLinkConfig", "paper_parameters"]
@@ -47,26 +47,36 @@ class TwoLinkParams(NamedTuple):
 
 
 @law
-def arm_trig(q1, q2, F, j, libm):
-    r""":math:`\cos q_1, \sin q_2, \cos q_2, \cos(q_1+q_2)` of one arm into ``F[:, j]``
-    (:func:`~cftlab.model.trig.sincos`)."""
-    F[0, j] = sincos(q1, libm)[1]
-    s2, c2 = sincos(q2, libm)
+def arm_trig(q1, q2, F, j, sincos):
+    r""":math:`\cos q_1, \sin q_2, \cos q_2, \cos(q_1+q_2)` of one arm into ``F[:, j]``, with ``sincos``
+    (:func:`~cftlab.model.trig.lane_sincos` or :func:`~cftlab.model.trig.libm_sincos`)."""
+    F[0, j] = sincos(q1)[1]
+    s2, c2 = sincos(q2)
     F[1, j] = s2
     F[2, j] = c2
-    F[3, j] = sincos(q1 + q2, libm)[1]
+    F[3, j] = sincos(q1 + q2)[1]
+
+
+@law(inline=False)
+def exact_features(Q, lo, n, F):
+    """:func:`features` of the arms with an angle beyond :data:`~cftlab.model.trig.LANE_TRIG_RANGE` (or not
+    finite), from glibc's sin and cos; compiled apart, since it runs only when such an angle appears."""
+    for j in range(n):
+        if not (abs(Q[lo + 2 * j]) + abs(Q[lo + 2 * j + 1]) <= LANE_TRIG_RANGE):
+            arm_trig(Q[lo + 2 * j], Q[lo + 2 * j + 1], F, j, libm_sincos)
 
 
 @law
 def features(Q, lo, n, F):
     r"""The trigonometry of n arms whose joint angles are ``Q[lo + 2 j]``, ``Q[lo + 2 j + 1]``, into ``F[:, j]``
-    (:func:`arm_trig`): one loop without branches, which vectorises, then libm for an angle beyond
-    :data:`~cftlab.model.trig.LANE_TRIG_RANGE` (or not finite)."""
+    (:func:`arm_trig`): one loop without branches, which vectorises, then :func:`exact_features` if an angle is
+    beyond :data:`~cftlab.model.trig.LANE_TRIG_RANGE` (or not finite)."""
+    big = 0
     for j in range(n):
-        arm_trig(Q[lo + 2 * j], Q[lo + 2 * j + 1], F, j, False)
-    for j in range(n):
-        if not (abs(Q[lo + 2 * j]) + abs(Q[lo + 2 * j + 1]) <= LANE_TRIG_RANGE):
-            arm_trig(Q[lo + 2 * j], Q[lo + 2 * j + 1], F, j, True)
+        arm_trig(Q[lo + 2 * j], Q[lo + 2 * j + 1], F, j, lane_sincos)
+        big += 0 if abs(Q[lo + 2 * j]) + abs(Q[lo + 2 * j + 1]) <= LANE_TRIG_RANGE else 1
+    if big:
+        exact_features(Q, lo, n, F)
 
 
 @law
