@@ -56,6 +56,7 @@ from pydantic import Field, model_validator
 
 from ...engine.part import Config, law
 from ...errors import ConfigError
+from ..trig import LANE_TRIG_RANGE, lane_sincos, libm_sincos
 from .base import Robot
 
 __all__ = ["ThreeLinkArm", "ThreeLinkConfig", "default_parameters"]
@@ -132,11 +133,51 @@ class ThreeLinkParams(NamedTuple):
 
 
 @law
-def mass(P, i, q, M):
-    """Mass matrix of robot i, eq. (3L.1)."""
-    c2 = math.cos(q[1])
-    c3 = math.cos(q[2])
-    c23 = math.cos(q[1] + q[2])
+def arm_trig(q1, q2, q3, F, j, sincos):
+    r"""The trigonometry of one arm into ``F[:, j]``, with ``sincos`` (:func:`~cftlab.model.trig.lane_sincos` or
+    :func:`~cftlab.model.trig.libm_sincos`): :math:`c_2, c_3, c_{23}, s_2, s_3, s_{23}, c_1, c_{12}, c_{123}`."""
+    s2, c2 = sincos(q2)
+    s3, c3 = sincos(q3)
+    s23, c23 = sincos(q2 + q3)
+    F[0, j] = c2
+    F[1, j] = c3
+    F[2, j] = c23
+    F[3, j] = s2
+    F[4, j] = s3
+    F[5, j] = s23
+    F[6, j] = sincos(q1)[1]
+    F[7, j] = sincos(q1 + q2)[1]
+    F[8, j] = sincos(q1 + q2 + q3)[1]
+
+
+@law(inline=False)
+def exact_features(Q, lo, n, F):
+    """:func:`features` of the arms with an angle beyond :data:`~cftlab.model.trig.LANE_TRIG_RANGE` (or not
+    finite), from glibc's sin and cos; compiled apart, since it runs only when such an angle appears."""
+    for j in range(n):
+        if not (abs(Q[lo + 3 * j]) + abs(Q[lo + 3 * j + 1]) + abs(Q[lo + 3 * j + 2]) <= LANE_TRIG_RANGE):
+            arm_trig(Q[lo + 3 * j], Q[lo + 3 * j + 1], Q[lo + 3 * j + 2], F, j, libm_sincos)
+
+
+@law
+def features(Q, lo, n, F):
+    r"""The trigonometry of n arms whose joint angles are ``Q[lo + 3 j : lo + 3 j + 3]`` into ``F[:, j]``
+    (:func:`arm_trig`): one loop without branches, which vectorises, then :func:`exact_features` if an angle is
+    beyond :data:`~cftlab.model.trig.LANE_TRIG_RANGE` (or not finite)."""
+    big = 0
+    for j in range(n):
+        arm_trig(Q[lo + 3 * j], Q[lo + 3 * j + 1], Q[lo + 3 * j + 2], F, j, lane_sincos)
+        big += 0 if abs(Q[lo + 3 * j]) + abs(Q[lo + 3 * j + 1]) + abs(Q[lo + 3 * j + 2]) <= LANE_TRIG_RANGE else 1
+    if big:
+        exact_features(Q, lo, n, F)
+
+
+@law
+def mass(P, i, q, M, f):
+    """Mass matrix of robot i, eq. (3L.1); ``f``: its :func:`features`."""
+    c2 = f[0]
+    c3 = f[1]
+    c23 = f[2]
     l2c2 = P.lam[i, 1] * c2
     l6c3 = P.lam[i, 5] * c3
     l7c23 = P.lam[i, 6] * c23
@@ -155,11 +196,11 @@ def mass(P, i, q, M):
 
 
 @law
-def coriolis(P, i, q, qd, C):
+def coriolis(P, i, q, qd, C, f):
     """Coriolis matrix of robot i from the Christoffel symbols of the first kind, eq. (3L.2)."""
-    a = P.lam[i, 1] * math.sin(q[1])
-    b = P.lam[i, 5] * math.sin(q[2])
-    e = P.lam[i, 6] * math.sin(q[1] + q[2])
+    a = P.lam[i, 1] * f[3]
+    b = P.lam[i, 5] * f[4]
+    e = P.lam[i, 6] * f[5]
     w12 = qd[0] + qd[1]
     sig = w12 + qd[2]
     C[0, 0] = -a * qd[1] - b * qd[2] - e * (qd[1] + qd[2])
@@ -174,11 +215,11 @@ def coriolis(P, i, q, qd, C):
 
 
 @law
-def gravity(P, i, q, G):
+def gravity(P, i, q, G, f):
     """Gravity vector of robot i, eq. (3L.3)."""
-    g3 = P.g * P.lam[i, 8] * math.cos(q[0] + q[1] + q[2])
-    g2 = P.g * P.lam[i, 4] * math.cos(q[0] + q[1]) + g3
-    G[0] = P.g * P.lam[i, 3] * math.cos(q[0]) + g2
+    g3 = P.g * P.lam[i, 8] * f[8]
+    g2 = P.g * P.lam[i, 4] * f[7] + g3
+    G[0] = P.g * P.lam[i, 3] * f[6] + g2
     G[1] = g2
     G[2] = g3
 
@@ -233,8 +274,9 @@ class ThreeLinkArm(Robot):
 
     kind = "three_link"
     dof = 3
+    n_features = 9
     Config = ThreeLinkConfig
-    laws: ClassVar[dict[str, Any]] = {"mass": mass, "coriolis": coriolis, "gravity": gravity}
+    laws: ClassVar[dict[str, Any]] = {"features": features, "mass": mass, "coriolis": coriolis, "gravity": gravity}
 
     def __init__(self, lam: ArrayLike, g: float = 9.8, *, check_definite: bool = True) -> None:
         lam = np.atleast_2d(np.asarray(lam, dtype=float))
