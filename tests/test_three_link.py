@@ -204,11 +204,10 @@ def test_energy_conserved(arm, phys):
 
 
 def two_link_terms(arm, q, qd):
-    """M, C, g of a TwoLinkArm from its compiled laws, called one robot at a time.
+    """M, C, g of a TwoLinkArm from its compiled laws, called one robot at a time (its features first).
 
-    Not ``arm.inertia``: ``Robot._terms`` loads its evaluator with ``load_module(hint, _EVAL_SOURCE, ns)``,
-    whose in-process cache key ignores the hint and the laws, so the first robot kind evaluated in a process
-    serves every later kind (a TwoLinkArm would run the three-link laws on its (N, 5) parameters).
+    Not ``arm.inertia``: this calls the laws directly, apart from ``Robot._terms``'s generated evaluator (whose
+    module key, in ``load_module``, includes the hint and the laws, so each robot kind gets its own).
     """
     P = arm.params()
     M = np.zeros((*q.shape, 2))
