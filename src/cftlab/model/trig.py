@@ -10,7 +10,7 @@ relative accuracy next to a multiple of :math:`\pi/2`), the two kernels are eval
 :math:`r\in[-\pi/4,\pi/4]` and the quadrant picks and signs them. Within 2 ulp of glibc for
 :math:`|x|\le` :data:`LANE_TRIG_RANGE` (tested); beyond it, and for a non-finite argument,
 :func:`libm_sincos` is glibc's. :func:`sincos` picks one of the two for a scalar caller (the deadzone's slope,
-:mod:`cftlab.model.actuator`).
+:mod:`cftlab.model.actuator`), :func:`lane_features` for the robot models' ``features`` laws.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import numpy as np
 
 from ..engine.part import law
 
-__all__ = ["LANE_TRIG_RANGE", "lane_sincos", "libm_sincos", "sincos"]
+__all__ = ["LANE_TRIG_RANGE", "lane_features", "lane_sincos", "libm_sincos", "sincos"]
 
 LANE_TRIG_RANGE = 1.0e5   # |x| up to which lane_sincos is within 2 ulp (the reduction is exact to |x| ~ 1.6e6)
 
@@ -69,3 +69,29 @@ def sincos(x):
     if abs(x) <= LANE_TRIG_RANGE:
         return lane_sincos(x)
     return libm_sincos(x)
+
+
+@law
+def _in_range(Q, o, d):
+    """True when the d angles ``Q[o:o + d]`` are finite and their moduli sum to at most LANE_TRIG_RANGE (so every
+    sum of them is in the range of :func:`lane_sincos`)."""
+    a = 0.0
+    for k in range(d):
+        a += abs(Q[o + k])
+    return a <= LANE_TRIG_RANGE
+
+
+@law
+def lane_features(Q, lo, n, d, F, trig):
+    r"""A robot model's ``features`` law for n robots of d joints, robot j's angles at ``Q[lo + d j]``:
+    ``trig(Q, o, F, j, sincos)`` writes the trigonometry of the angles at ``Q[o:o + d]`` into ``F[:, j]``. One loop
+    with :func:`lane_sincos`, without branches, so it vectorises; then, for the rare robot with an angle sum
+    beyond :data:`LANE_TRIG_RANGE` (or not finite), again with :func:`libm_sincos`."""
+    big = 0
+    for j in range(n):
+        trig(Q, lo + d * j, F, j, lane_sincos)
+        big += 0 if _in_range(Q, lo + d * j, d) else 1
+    if big:
+        for j in range(n):
+            if not _in_range(Q, lo + d * j, d):
+                trig(Q, lo + d * j, F, j, libm_sincos)

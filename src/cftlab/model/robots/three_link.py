@@ -56,7 +56,7 @@ from pydantic import Field, model_validator
 
 from ...engine.part import Config, law
 from ...errors import ConfigError
-from ..trig import LANE_TRIG_RANGE, lane_sincos, libm_sincos
+from ..trig import lane_features
 from .base import Robot
 
 __all__ = ["ThreeLinkArm", "ThreeLinkConfig", "default_parameters"]
@@ -133,9 +133,12 @@ class ThreeLinkParams(NamedTuple):
 
 
 @law
-def arm_trig(q1, q2, q3, F, j, sincos):
+def arm_trig(Q, o, F, j, sincos):
     r"""The trigonometry of one arm into ``F[:, j]``, with ``sincos`` (:func:`~cftlab.model.trig.lane_sincos` or
     :func:`~cftlab.model.trig.libm_sincos`): :math:`c_2, c_3, c_{23}, s_2, s_3, s_{23}, c_1, c_{12}, c_{123}`."""
+    q1 = Q[o]
+    q2 = Q[o + 1]
+    q3 = Q[o + 2]
     s2, c2 = sincos(q2)
     s3, c3 = sincos(q3)
     s23, c23 = sincos(q2 + q3)
@@ -150,26 +153,11 @@ def arm_trig(q1, q2, q3, F, j, sincos):
     F[8, j] = sincos(q1 + q2 + q3)[1]
 
 
-@law(inline=False)
-def exact_features(Q, lo, n, F):
-    """:func:`features` of the arms with an angle beyond :data:`~cftlab.model.trig.LANE_TRIG_RANGE` (or not
-    finite), from glibc's sin and cos; compiled apart, since it runs only when such an angle appears."""
-    for j in range(n):
-        if not (abs(Q[lo + 3 * j]) + abs(Q[lo + 3 * j + 1]) + abs(Q[lo + 3 * j + 2]) <= LANE_TRIG_RANGE):
-            arm_trig(Q[lo + 3 * j], Q[lo + 3 * j + 1], Q[lo + 3 * j + 2], F, j, libm_sincos)
-
-
 @law
 def features(Q, lo, n, F):
-    r"""The trigonometry of n arms whose joint angles are ``Q[lo + 3 j : lo + 3 j + 3]`` into ``F[:, j]``
-    (:func:`arm_trig`): one loop without branches, which vectorises, then :func:`exact_features` if an angle is
-    beyond :data:`~cftlab.model.trig.LANE_TRIG_RANGE` (or not finite)."""
-    big = 0
-    for j in range(n):
-        arm_trig(Q[lo + 3 * j], Q[lo + 3 * j + 1], Q[lo + 3 * j + 2], F, j, lane_sincos)
-        big += 0 if abs(Q[lo + 3 * j]) + abs(Q[lo + 3 * j + 1]) + abs(Q[lo + 3 * j + 2]) <= LANE_TRIG_RANGE else 1
-    if big:
-        exact_features(Q, lo, n, F)
+    r"""The trigonometry (:func:`arm_trig`) of n arms, arm j's angles at ``Q[lo + 3 j : lo + 3 j + 3]``, into
+    ``F[:, j]``, by :func:`~cftlab.model.trig.lane_features` (vectorised; glibc's beyond its range)."""
+    lane_features(Q, lo, n, 3, F, arm_trig)
 
 
 @law

@@ -21,7 +21,7 @@ from pydantic import Field
 
 from ...engine.part import Config, law
 from ...errors import ConfigError, RuleError
-from ..trig import LANE_TRIG_RANGE, lane_sincos, libm_sincos
+from ..trig import lane_features
 from .base import Robot
 
 __all__ = ["TwoLinkArm", "TwoLinkConfig", "paper_parameters"]
@@ -47,9 +47,11 @@ class TwoLinkParams(NamedTuple):
 
 
 @law
-def arm_trig(q1, q2, F, j, sincos):
+def arm_trig(Q, o, F, j, sincos):
     r""":math:`\cos q_1, \sin q_2, \cos q_2, \cos(q_1+q_2)` of one arm into ``F[:, j]``, with ``sincos``
     (:func:`~cftlab.model.trig.lane_sincos` or :func:`~cftlab.model.trig.libm_sincos`)."""
+    q1 = Q[o]
+    q2 = Q[o + 1]
     F[0, j] = sincos(q1)[1]
     s2, c2 = sincos(q2)
     F[1, j] = s2
@@ -57,26 +59,11 @@ def arm_trig(q1, q2, F, j, sincos):
     F[3, j] = sincos(q1 + q2)[1]
 
 
-@law(inline=False)
-def exact_features(Q, lo, n, F):
-    """:func:`features` of the arms with an angle beyond :data:`~cftlab.model.trig.LANE_TRIG_RANGE` (or not
-    finite), from glibc's sin and cos; compiled apart, since it runs only when such an angle appears."""
-    for j in range(n):
-        if not (abs(Q[lo + 2 * j]) + abs(Q[lo + 2 * j + 1]) <= LANE_TRIG_RANGE):
-            arm_trig(Q[lo + 2 * j], Q[lo + 2 * j + 1], F, j, libm_sincos)
-
-
 @law
 def features(Q, lo, n, F):
-    r"""The trigonometry of n arms whose joint angles are ``Q[lo + 2 j]``, ``Q[lo + 2 j + 1]``, into ``F[:, j]``
-    (:func:`arm_trig`): one loop without branches, which vectorises, then :func:`exact_features` if an angle is
-    beyond :data:`~cftlab.model.trig.LANE_TRIG_RANGE` (or not finite)."""
-    big = 0
-    for j in range(n):
-        arm_trig(Q[lo + 2 * j], Q[lo + 2 * j + 1], F, j, lane_sincos)
-        big += 0 if abs(Q[lo + 2 * j]) + abs(Q[lo + 2 * j + 1]) <= LANE_TRIG_RANGE else 1
-    if big:
-        exact_features(Q, lo, n, F)
+    r"""The trigonometry (:func:`arm_trig`) of n arms, arm j's angles at ``Q[lo + 2 j : lo + 2 j + 2]``, into
+    ``F[:, j]``, by :func:`~cftlab.model.trig.lane_features` (vectorised; glibc's beyond its range)."""
+    lane_features(Q, lo, n, 2, F, arm_trig)
 
 
 @law
