@@ -15,7 +15,7 @@ from cftlab.model import observer as obs
 from cftlab.model.local import hfna, rbf
 from cftlab.model.powers import lane_absp, lane_exp, lane_log, lane_sigp2, lane_tanh, odd_parity, sigp, smooth
 from cftlab.model.robots import two_link
-from cftlab.model.trig import LANE_TRIG_RANGE, lane_sincos, libm_sincos, sincos
+from cftlab.model.trig import LANE_TRIG_RANGE, lane_sincos, libm_sincos
 
 
 @nb.njit
@@ -40,10 +40,8 @@ def _call_sincos(x, which):
     for j in range(x.shape[0]):
         if which == 0:
             S[j], C[j] = lane_sincos(x[j])
-        elif which == 1:
-            S[j], C[j] = libm_sincos(x[j])
         else:
-            S[j], C[j] = sincos(x[j])
+            S[j], C[j] = libm_sincos(x[j])
     return S, C
 
 
@@ -56,7 +54,9 @@ def _call_arm_features(Q):
 
 @nb.njit
 def _call_act(P, x):
-    return np.array([act.actuate(P, v) for v in x])
+    out = np.full_like(x, -7.0)
+    act.actuate(P, x, out, x.shape[0])   # the lane law on the whole array: one block
+    return out
 
 
 @nb.njit
@@ -122,13 +122,9 @@ def test_branch_free_sincos_against_numpy():
     bad = np.array([np.nan, np.inf, -np.inf])
     assert np.isnan(_call_sincos(bad, 0)[0]).all() and np.isnan(_call_sincos(bad, 0)[1]).all()
     big = np.array([2e5, -3.7e9, 1e300])   # beyond the range: glibc's, which is numpy's value
-    for which in (1, 2):
-        Sb, Cb = _call_sincos(big, which)
-        np.testing.assert_array_equal(Sb, np.sin(big))
-        np.testing.assert_array_equal(Cb, np.cos(big))
-    # the scalar callers' sincos: the branch-free values within the range, glibc's beyond, NaN for NaN
-    np.testing.assert_array_equal(_call_sincos(x, 2)[0], S)
-    assert np.isnan(_call_sincos(bad, 2)[0]).all()
+    Sb, Cb = _call_sincos(big, 1)
+    np.testing.assert_array_equal(Sb, np.sin(big))
+    np.testing.assert_array_equal(Cb, np.cos(big))
 
 
 def test_two_link_features_are_the_trigonometry_of_the_angles():
@@ -153,6 +149,15 @@ def test_paper_deadzone_closed_form():
     big = np.array([3e5, -3e5, 1e12])   # beyond the branch-free sine's range: glibc's, exactly
     np.testing.assert_array_equal(_call_act(P, big), np.where(big > 0, (1 - 0.3 * np.sin(big)) * (big - 0.5),
                                                               (0.8 - 0.2 * np.cos(big)) * (big + 0.5)))
+    # one block with torques inside the range, beyond it and NaN: each gets its own path's value, a NaN stays NaN
+    mix = np.array([2.0, 3e5, -0.1, np.nan, -2.5, -1e12, 0.7])
+    got = _call_act(P, mix)
+    sn, cs = np.sin(mix), np.cos(mix)
+    want = np.where(mix >= 0.5, (1 - 0.3 * sn) * (mix - 0.5),
+                    np.where(mix <= -0.5, (0.8 - 0.2 * cs) * (mix + 0.5), 0.0))
+    np.testing.assert_allclose(got[[0, 2, 4, 6]], want[[0, 2, 4, 6]], rtol=1e-15, atol=1e-15)
+    np.testing.assert_array_equal(got[[1, 5]], want[[1, 5]])
+    assert np.isnan(got[3])
     sat = act.Actuator(act.ActuatorConfig(saturation=1.0)).params()
     assert np.abs(_call_act(sat, tau)).max() == 1.0
     ideal = act.Actuator(act.ActuatorConfig(kind="none")).params()

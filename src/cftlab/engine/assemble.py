@@ -89,8 +89,6 @@ for k in range(D):
 @FEATURES@
 nom_mass(PN, i, qm, M0@FN@)
 @NOM_BIAS@
-true_mass(PT, i, q, M@FT@)
-@TRUE_BIAS@
 for j in range(NC):
     cst[j] = YL[lc + iQ * NC + j]
 @LANE_COPY@
@@ -98,7 +96,38 @@ ctrl_law(PC, i, ts, qm, qdm, e, ed, ah, M0, hn, cst, dcs, tau1, tau2, s, nn, wor
 for j in range(NC):
     DL[lc + iQ * NC + j] = dcs[j]
 for k in range(D):
-    psi[k] = act_law(PA, tau1[k] + tau2[k])
+    TB[l_ * D + k] = tau1[k] + tau2[k]
+if wsig:
+    for k in range(D):
+        tau = tau1[k] + tau2[k]
+        SB[l_, k] = hn[k] - tau
+        SB[l_, D + k] = nn[k]
+        for j in range(D):
+            SB[l_, 2 * D + k * D + j] = M0[k, j]
+        SG[i, 0, k] = s[k]
+        SG[i, 1, k] = e[k]
+        SG[i, 2, k] = ed[k]
+        SG[i, 3, k] = tau
+        SG[i, 4, k] = tau1[k]
+        SG[i, 5, k] = tau2[k]
+        SG[i, 9, k] = q[k] - off[i, k] - G[ci, 0, k]
+        SG[i, 10, k] = qd[k] - G[ci, 1, k]
+        SG[i, 11, k] = xh[k] - G[ci, 0, k]
+        SG[i, 12, k] = vh[k] - G[ci, 1, k]
+        SG[i, 13, k] = ah[k] - G[ci, 2, k]
+"""
+
+# The plant of the robot in lane l_ (robot i, its local state at iQ as above) after the actuator's lane law turned the
+# torques TB of its block of lanes into PSB: its true model, the faults, qdd, and the signals that need them
+_LOCAL_PLANT = """\
+for k in range(D):
+    q[k] = YL[lq + iQ * D + k]
+    qd[k] = YL[lqd + iQ * D + k]
+@FEATURES_PLANT@
+true_mass(PT, i, q, M@FT@)
+@TRUE_BIAS@
+for k in range(D):
+    psi[k] = PSB[l_ * D + k]
     @FAULT@
     rh[k] = psi[k] - ht[k] - dist[k]
 true_solve(PT, i, M, rh, qdd)
@@ -107,29 +136,27 @@ for k in range(D):
     DL[lqd + iQ * D + k] = qdd[k]
 if wsig:
     for k in range(D):
-        tau = tau1[k] + tau2[k]
-        F = hn[k] - tau
+        F = SB[l_, k]
         for j in range(D):
-            F += M0[k, j] * qdd[j]
-        SG[i, 0, k] = s[k]
-        SG[i, 1, k] = e[k]
-        SG[i, 2, k] = ed[k]
-        SG[i, 3, k] = tau
-        SG[i, 4, k] = tau1[k]
-        SG[i, 5, k] = tau2[k]
+            F += SB[l_, 2 * D + k * D + j] * qdd[j]
         SG[i, 6, k] = psi[k]
         SG[i, 7, k] = F
-        SG[i, 8, k] = F - nn[k]
-        SG[i, 9, k] = q[k] - off[i, k] - G[ci, 0, k]
-        SG[i, 10, k] = qd[k] - G[ci, 1, k]
-        SG[i, 11, k] = xh[k] - G[ci, 0, k]
-        SG[i, 12, k] = vh[k] - G[ci, 1, k]
-        SG[i, 13, k] = ah[k] - G[ci, 2, k]
+        SG[i, 8, k] = F - SB[l_, D + k]
+"""
+
+# At the last robot of a block of lanes of a whole-network evaluation: the actuator's lane law, then the plants
+_PLANTS = """\
+if l_ == nl_ - 1:
+    act_law(PA, TB, PSB, nl_ * D)
+    for l_ in range(nl_):
+        i = i0_ + l_
+        iQ = i
+        @LOCAL_PLANT@
 """
 
 # Robot i of a whole-network evaluation at (ts, Y) into DY (the right-hand side, the adaptive pairs, records)
 _ROBOT = ("ci = cl[i]\n@LANES@\n" + _OBS_ROBOT + "YL = Y\nDL = DY\nlq = oq\nlqd = oqd\nlc = oc\niQ = i\n"
-          + _LOCAL_ROBOT)
+          + _LOCAL_ROBOT + _PLANTS)
 
 # e_hat = q_m - r_i - x_hat and its derivative (docs/model.md §5), written once: per robot in the robot block, or
 # for a block of LANES robots before it when the controller has a lane law (see _LANES)
@@ -331,6 +358,11 @@ for i0 in range(lo, hi, LB):
                     i = i0 + iQ
                     ci = cl[i]
                     @LOCAL_ROBOT@
+                act_law(PA, TB, PSB, nl * D)
+                for l_ in range(nl):
+                    iQ = j0 + l_
+                    i = i0 + iQ
+                    @LOCAL_PLANT@
         if want:
             if kb > ka + 1:
                 @BLOCK_TO_X@
@@ -542,7 +574,8 @@ _SCRATCH = "\n".join([*(f"{v} = stack_array(D, 0)" for v in ("q", "qd", "qn", "q
                                                               "ht", "tau1", "tau2", "s", "nn", "psi", "rh", "qdd")),
                       *(f"{v} = stack_array(D, D)" for v in ("M0", "C0", "M", "C")),
                       "cst = stack_array(@NC1@, 0)", "dcs = stack_array(@NC1@, 0)", "work = stack_array(@NW1@, 0)",
-                      "PHI = stack_array(@D3@, 0)"])
+                      "PHI = stack_array(@D3@, 0)", "TB = stack_array(@LDA@, 0)", "PSB = stack_array(@LDA@, 0)",
+                      "SB = stack_array(LANES, @NSB@)"])
 
 
 _LANE_SCRATCH = "\nEB = stack_array(@LD@, 0)\nEDB = stack_array(@LD@, 0)\nPB = stack_array(@NLV@, @LD@)"
@@ -849,7 +882,8 @@ class System:
         robots (measured q, q-dot where the events add noise) and the lane values copied into the law's work."""
         if not self.has_lanes:
             e = _E_HAT.format(e="e[k]", ed="ed[k]", qm="qm[k]", qdm="qdm[k]", i="i", xh="xh[k]", vh="vh[k]")
-            return _expand(_expand(_expand(robot, "E_HAT", e), "LANES", "pass"), "LANE_COPY", "pass")
+            one = "i0_ = i\nnl_ = 1\nl_ = 0"   # blocks of one robot (the plant pass, _PLANTS)
+            return _expand(_expand(_expand(robot, "E_HAT", e), "LANES", one), "LANE_COPY", "pass")
         noisy = ev is not None and ev.any
         qm, qdm = (("(EQM[b, ii, k] if noisy else Y[oq + ii * D + k])",
                     "(EQM[b, ii, D + k] if noisy else Y[oqd + ii * D + k])") if noisy else
@@ -931,15 +965,19 @@ class System:
             text = _expand(text, "FEATURES", feat).replace("@FT@", ft).replace("@FN@", fn)
             text = _expand(text, "NOM_BIAS", _bias(self.nominal, "nom", fn))
             text = _expand(text, "TRUE_BIAS", _bias(self.plant, "true", ft))
+            nft = int(self.plant.n_features)
+            text = _expand(text, "FEATURES_PLANT",
+                           f"for f_ in range({nft}):\n    ft[f_] = FB[f_, l_]" if nft else "pass")
             return _robot_source(self._lane_source(text, ev), ev)
 
-        robot = laws(_ROBOT, self.has_lanes)
+        robot = laws(_expand(_ROBOT, "LOCAL_PLANT", _LOCAL_PLANT), self.has_lanes)
         proj = self.has_projection
         project = "ctrl_project(PC, i, x, oc + i * NC)" if proj else "pass"
         project_block = "ctrl_project(PC, i, XB, lc + iQ * NC)" if proj else "pass"
         gather = "if net:\n    gather(PE, b, iv, ts, Y, oxi, indptr, indices, N, 3 * D)" if events else "pass"
         obs_stages = _expand(_expand(_OBS_STAGES, "OBS_ROBOT", _robot_source(_OBS_ROBOT, ev)), "GATHER", gather)
-        local = _expand(_LOCAL_PASS, "LOCAL_ROBOT", laws(_LOCAL_ROBOT, True))
+        local = _expand(_expand(_LOCAL_PASS, "LOCAL_ROBOT", laws(_LOCAL_ROBOT, True)), "LOCAL_PLANT",
+                        laws(_LOCAL_PLANT, True))
         local = _expand(_expand(local, "LANES_BLOCK", self._lanes_block(ev)), "EVENTS_LOCAL",
                         _EVENTS_STAGE + "\nif noisy:\n    "
                         "measure(PE, b, iv, ts, YL, lq, lqd, i0, i0 + nb, i0, D)" if events else "pass")
@@ -972,6 +1010,7 @@ class System:
         src = _expand(src, "PROJECT_ADAPTIVE", "if ctrl_project(PC, i, x, oc + i * NC):\n    moved = True" if proj
                       else "pass")
         src = _expand(src, "PROJECT", project)
+        src = src.replace("@LDA@", str(LANES * d)).replace("@NSB@", str(d * (d + 2)))
         src = src.replace("@NC1@", str(max(lay.nc, 1))).replace("@NW1@", str(max(work, 1))).replace("@D3@", str(3 * d))
         if self.has_lanes:
             src = src.replace("@LD@", str(LANES * d)).replace("@NLV@", str(self.controller.lane_values))

@@ -22,7 +22,7 @@ from pydantic import Field, model_validator
 
 from ..engine.part import Config, Part, law
 from ..errors import RuleError
-from .trig import sincos
+from .trig import LANE_TRIG_RANGE, lane_sincos, libm_sincos
 
 __all__ = ["Actuator", "ActuatorConfig"]
 
@@ -62,29 +62,39 @@ class ActuatorParams(NamedTuple):
 
 
 @law
-def slope(c, tau):
-    r"""Slope function :math:`g(\tau)=c_0+c_s\sin\tau+c_c\cos\tau`, with both from one
-    :func:`~cftlab.model.trig.sincos` (branch-free up to :math:`|\tau|=10^5`, glibc's beyond).
-    At N = 10,000 this is 10 % faster than glibc's sin or cos of the non-zero terms (docs/design.md, Speed)."""
-    sn, cs = sincos(tau)
-    return c[0] + c[1] * sn + c[2] * cs
-
-
-@law
-def actuate(P, tau):
-    r""":math:`\psi(\tau)` of one torque component."""
+def deadzone(P, tau, sc):
+    r""":math:`\psi(\tau)` of one torque component, without branches (selects), with the slope
+    :math:`g(\tau)=c_0+c_s\sin\tau+c_c\cos\tau` of the side it is on; ``sc`` gives sine and cosine
+    (:func:`~cftlab.model.trig.lane_sincos` or :func:`~cftlab.model.trig.libm_sincos`)."""
     out = tau
     if P.deadzone:
         right = tau - P.delta_h >= 0.0
-        if right or tau - P.delta_l <= 0.0:   # one slope in the code: it is inlined at every robot loop
-            out = slope(P.right if right else P.left, tau) * (tau - (P.delta_h if right else P.delta_l))
-        else:
-            out = 0.0 * tau  # 0 inside the deadzone; a NaN torque stays NaN (and is reported, not hidden)
-    if out > P.limit:
-        out = P.limit
-    elif out < -P.limit:
-        out = -P.limit
-    return out
+        left = tau - P.delta_l <= 0.0
+        sn, cs = sc(tau)
+        c0 = P.right[0] if right else P.left[0]
+        c1 = P.right[1] if right else P.left[1]
+        c2 = P.right[2] if right else P.left[2]
+        v = (c0 + c1 * sn + c2 * cs) * (tau - (P.delta_h if right else P.delta_l))
+        out = v if (right or left) else 0.0 * tau   # 0 inside the deadzone; a NaN torque stays NaN (and is reported)
+    out = P.limit if out > P.limit else out
+    return -P.limit if out < -P.limit else out
+
+
+@law
+def actuate(P, T, OUT, n):
+    r""":math:`\psi` of the n torque components ``T[:n]`` into ``OUT[:n]`` (a block of robots' torques, one
+    vectorised loop with :func:`~cftlab.model.trig.lane_sincos`; then, for the rare torque beyond
+    :data:`~cftlab.model.trig.LANE_TRIG_RANGE` in modulus or not finite, again with glibc's sine and cosine).
+    Against a scalar law per torque: the paper run 6 %, N = 10,000 10 % faster (docs/design.md, "The actuator
+    over a block of robots")."""
+    big = 0
+    for j in range(n):
+        OUT[j] = deadzone(P, T[j], lane_sincos)
+        big += 0 if abs(T[j]) <= LANE_TRIG_RANGE else 1
+    if big:
+        for j in range(n):
+            if not abs(T[j]) <= LANE_TRIG_RANGE:
+                OUT[j] = deadzone(P, T[j], libm_sincos)
 
 
 class Actuator(Part):

@@ -9,8 +9,8 @@ exact for :math:`|k| < 2^{20}`, and the subtractions that cancel are exact, so t
 relative accuracy next to a multiple of :math:`\pi/2`), the two kernels are evaluated on
 :math:`r\in[-\pi/4,\pi/4]` and the quadrant picks and signs them. Within 2 ulp of glibc for
 :math:`|x|\le` :data:`LANE_TRIG_RANGE` (tested); beyond it, and for a non-finite argument,
-:func:`libm_sincos` is glibc's. :func:`sincos` picks one of the two for a scalar caller (the deadzone's slope,
-:mod:`cftlab.model.actuator`), :func:`lane_features` for the robot models' ``features`` laws.
+:func:`libm_sincos` is glibc's. :func:`lane_features` picks one of the two for the robot models' ``features``
+laws, and the actuator's lane law (:mod:`cftlab.model.actuator`) does the same for its torques.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import numpy as np
 
 from ..engine.part import law
 
-__all__ = ["LANE_TRIG_RANGE", "lane_features", "lane_sincos", "libm_sincos", "sincos"]
+__all__ = ["LANE_TRIG_RANGE", "lane_features", "lane_sincos", "libm_sincos"]
 
 LANE_TRIG_RANGE = 1.0e5   # |x| up to which lane_sincos is within 2 ulp (the reduction is exact to |x| ~ 1.6e6)
 
@@ -59,16 +59,6 @@ def lane_sincos(x):
 def libm_sincos(x):
     r""":math:`(\sin x, \cos x)` from glibc (any argument)."""
     return math.sin(x), math.cos(x)
-
-
-@law(inline=False)
-def sincos(x):
-    r""":math:`(\sin x, \cos x)` for a scalar caller: :func:`lane_sincos` for :math:`|x|\le` :data:`LANE_TRIG_RANGE`,
-    :func:`libm_sincos` beyond it or for a non-finite x. A separately compiled function (a call, not inlined):
-    a call costs less than what inlining it at every robot loop of a kernel adds to the compile time."""
-    if abs(x) <= LANE_TRIG_RANGE:
-        return lane_sincos(x)
-    return libm_sincos(x)
 
 
 @law
