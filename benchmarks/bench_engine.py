@@ -25,7 +25,8 @@ Cases (full mode; ``--short`` uses much shorter horizons and smaller batches):
 8. ``cli``        ``cftlab run paper --out TMP --no-progress --dt 5e-4`` (RK4) warm, after a run filling the cache, and
                   ``python -X importtime -c "import cftlab.cli"``.
 
-Timed quantities are repeated (full: 3 times, short: once; ``--repeat`` overrides); the tables quote the
+Timed quantities are repeated (full: 3 times, the 0.3-s paper case 7 times, short: once; ``--repeat`` sets the
+count, at least the paper case's); the tables quote the
 minimum and the median, and rates (robot-steps/s = steps x robots x samples / wall) are computed from the
 minimum. Target verdicts use the median (the minimum is shown beside it).
 
@@ -55,9 +56,11 @@ PAPER_N = 10
 
 CONFIG = {
     "full": {"paper_t": 15.0, "numpy_t": 0.5, "gen_steps": {100: 2000, 1000: 1000, 10000: 1000},
-             "batch": 256, "batch_t": 15.0, "b2_t": 15.0, "loaded_steps": 200, "cli_t_end": None, "repeat": 3},
+             "batch": 256, "batch_t": 15.0, "b2_t": 15.0, "loaded_steps": 200, "cli_t_end": None, "repeat": 3,
+             "paper_repeat": 7},
     "short": {"paper_t": 0.5, "numpy_t": 0.05, "gen_steps": {100: 200, 1000: 100, 10000: 20},
-              "batch": 16, "batch_t": 0.5, "b2_t": 0.5, "loaded_steps": 20, "cli_t_end": 0.5, "repeat": 1},
+              "batch": 16, "batch_t": 0.5, "b2_t": 0.5, "loaded_steps": 20, "cli_t_end": 0.5, "repeat": 1,
+              "paper_repeat": 1},
 }
 ROBOTS_PER_CLUSTER = 10
 CASES = ("paper", "numpy", "gen-100", "gen-1000", "gen-10000", "batch", "batch2", "batch2-loaded", "robots-loaded",
@@ -134,6 +137,7 @@ def case_paper(cfg: dict, repeat: int) -> dict:
     import cftlab as cft
 
     T = cfg["paper_t"]
+    repeat = max(repeat, cfg["paper_repeat"])   # a 0.3-s case on a noisy host: more samples for its median
     sc = _paper(T)
     t0 = time.perf_counter()
     cft.simulate(sc, seed=0, t_end=0.01, progress=False)                   # warm-up (compile or cache load)
@@ -485,7 +489,8 @@ def print_report(res: dict) -> None:
         print(f"WARNING: other processes used {max(busy.values()):.2f} core(s) at most during "
               f"{', '.join(busy)} (of {res['cores']} usable): those timings are inflated, and the cases that "
               "use both cores (batch, batch2, batch2-loaded) do not show the engine's scaling.")
-    print(f"robot-steps/s from the minimum wall; min and median over {res['repeat']} repeat(s)")
+    print(f"robot-steps/s from the minimum wall; min and median over {res['repeat']} repeat(s) (the paper case: "
+          f"{max(res['repeat'], CONFIG[res['mode']]['paper_repeat'])})")
     p = cases["paper"]
     print(f"paper: warm-up simulate (kernel compile or cache load) {p['warmup_s']:.2f} s")
     print(f"compiled / numpy reference (robot-steps/s, paper): cft.simulate {d['compiled_over_numpy']:.1f}x, "

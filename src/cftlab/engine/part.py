@@ -26,23 +26,24 @@ from pydantic import BaseModel, ConfigDict
 __all__ = ["Config", "Part", "law"]
 
 
-def law(fn: Callable[..., Any] | None = None, *, inline: bool = True) -> Any:
+def law(fn: Callable[..., Any] | None = None, *, inline: bool = True, nrt: bool = True) -> Any:
     """Mark ``fn`` as a part law: a numba function inlined into the generated kernel.
 
     ``error_model="numpy"``: a division by zero gives inf/nan (caught by the divergence check) instead
     of raising inside compiled code. ``@law(inline=False)`` keeps a long law (a URDF arm's tree algorithms)
     a separate compiled function, cached on disk, that the kernel calls: inlining it at every call site
     multiplies compile time, while a call costs little next to the law's own work. Such a law runs with numba's
-    reference counting on, so, unlike an inlined law, it may allocate its own work arrays.
+    reference counting on, so, unlike an inlined law, it may allocate its own work arrays; with ``nrt=False`` it
+    runs without (it may not allocate), and a call then costs no atomic reference counts on its array arguments.
     """
     if fn is None:
-        return lambda f: law(f, inline=inline)
+        return lambda f: law(f, inline=inline, nrt=nrt)
     if inline:
         return nb.njit(inline="always", nogil=True, error_model="numpy")(fn)
     # _nrt=True explicitly: numba compiles a callee with its caller's flags where the callee leaves one unset, and
     # the kernel loops run with _nrt=False; without it, a law compiled first from a loop (a fresh cache, e.g. a new
     # checkout) could not allocate its work arrays (the URDF arms' np.empty) and the kernel would not compile
-    return nb.njit(nogil=True, error_model="numpy", cache=True, _nrt=True)(fn)
+    return nb.njit(nogil=True, error_model="numpy", cache=True, _nrt=nrt)(fn)
 
 
 class Config(BaseModel):

@@ -80,7 +80,7 @@ def deadzone(P, tau, sc):
     return -P.limit if out < -P.limit else out
 
 
-@law
+@law(inline=False, nrt=False)
 def actuate(P, T, OUT, n):
     r""":math:`\psi` of the n torque components ``T[:n]`` into ``OUT[:n]`` (a block of robots' torques, one
     vectorised loop with :func:`~cftlab.model.trig.lane_sincos`; then, for the rare torque beyond
