@@ -74,7 +74,8 @@ for r_ in range(3):
 
 # The local layer of robot i: its own state (q, qd, controller) from YL at offsets lq, lqd, lc as robot iQ (the
 # full state and i in a whole-network evaluation; a block's stack copy and the lane in the layered step loop),
-# the observer's estimates from Y; derivatives into DL, signals into SG when wsig
+# the observer's estimates from Y; the controller's derivatives into DL, its torque into TB (lane l_), the signals
+# known before the actuator into SG and what the others need into SB when wsig (the plant follows: _LOCAL_PLANT)
 _LOCAL_ROBOT = """\
 bx = oxi + i * 3 * D
 for k in range(D):
