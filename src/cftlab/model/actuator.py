@@ -22,7 +22,7 @@ from pydantic import Field, model_validator
 
 from ..engine.part import Config, Part, law
 from ..errors import RuleError
-from .trig import LANE_TRIG_RANGE, lane_sincos, libm_sincos
+from .trig import in_lane_range, lane_sincos, libm_sincos
 
 __all__ = ["Actuator", "ActuatorConfig"]
 
@@ -90,10 +90,10 @@ def actuate(P, T, OUT, n):
     big = 0
     for j in range(n):
         OUT[j] = deadzone(P, T[j], lane_sincos)
-        big += 0 if abs(T[j]) <= LANE_TRIG_RANGE else 1
+        big += 0 if in_lane_range(T, j, 1) else 1
     if big:
         for j in range(n):
-            if not abs(T[j]) <= LANE_TRIG_RANGE:
+            if not in_lane_range(T, j, 1):
                 OUT[j] = deadzone(P, T[j], libm_sincos)
 
 

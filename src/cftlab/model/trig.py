@@ -21,7 +21,7 @@ import numpy as np
 
 from ..engine.part import law
 
-__all__ = ["LANE_TRIG_RANGE", "lane_features", "lane_sincos", "libm_sincos"]
+__all__ = ["LANE_TRIG_RANGE", "in_lane_range", "lane_features", "lane_sincos", "libm_sincos"]
 
 LANE_TRIG_RANGE = 1.0e5   # |x| up to which lane_sincos is within 2 ulp (the reduction is exact to |x| ~ 1.6e6)
 
@@ -62,7 +62,7 @@ def libm_sincos(x):
 
 
 @law
-def _in_range(Q, o, d):
+def in_lane_range(Q, o, d):
     """True when the d angles ``Q[o:o + d]`` are finite and their moduli sum to at most LANE_TRIG_RANGE (so every
     sum of them is in the range of :func:`lane_sincos`)."""
     a = 0.0
@@ -80,8 +80,8 @@ def lane_features(Q, lo, n, d, F, trig):
     big = 0
     for j in range(n):
         trig(Q, lo + d * j, F, j, lane_sincos)
-        big += 0 if _in_range(Q, lo + d * j, d) else 1
+        big += 0 if in_lane_range(Q, lo + d * j, d) else 1
     if big:
         for j in range(n):
-            if not _in_range(Q, lo + d * j, d):
+            if not in_lane_range(Q, lo + d * j, d):
                 trig(Q, lo + d * j, F, j, libm_sincos)
