@@ -1,4 +1,9 @@
-"""The engine benchmark keeps running: ``benchmarks/bench_engine.py --short`` end to end (about a minute)."""
+"""The benchmark scripts keep running: ``benchmarks/bench_engine.py --short`` and ``bench_urdf.py --short`` end to
+end (regression checks of the scripts; the numbers themselves are in benchmarks/results/).
+
+Slow tier (``-m slow``, run by ``.ci/run`` after the README's test command): each script compiles its kernels in
+a fresh cache directory, minutes on a loaded 2-core machine. The time limit only catches a hang.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +12,11 @@ import math
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.slow
+HANG = 3600   # seconds: a hung script, not a slow machine
 
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_engine.py"
 CASES = ("paper", "numpy", "gen-100", "gen-1000", "gen-10000", "batch", "batch2", "batch2-loaded", "robots-loaded",
@@ -29,7 +39,7 @@ def _numbers(obj, path="") -> list[tuple[str, float]]:
 def test_bench_engine_short(tmp_path):
     out = tmp_path / "bench.json"
     proc = subprocess.run([sys.executable, str(BENCH), "--short", "--json", str(out)], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=HANG)
     assert proc.returncode == 0, proc.stderr[-4000:]
     assert "target (issue)" in proc.stdout
     res = json.loads(out.read_text())
@@ -58,7 +68,7 @@ def test_bench_urdf_short(tmp_path):
     out = tmp_path / "urdf.json"
     script = BENCH.parent / "bench_urdf.py"
     proc = subprocess.run([sys.executable, str(script), "--short", "--repeat", "1", "--json", str(out)], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=HANG)
     assert proc.returncode == 0, proc.stderr[-4000:]
     res = json.loads(out.read_text())
     for name in ("panda", "ur5"):

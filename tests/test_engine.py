@@ -334,3 +334,32 @@ def test_run_records_into_given_arrays():
         np.testing.assert_array_equal(RSIG, ref[1])
     with pytest.raises(ValueError, match="out arrays must be C-contiguous float32"):
         model.run(X0.copy(), 0, 100, 5e-4, stride, True, out=(REC[:-1], RSIG))
+
+
+UNCOMPILED = """
+import sys
+import numpy as np
+import cftlab as cft
+r = cft.simulate("paper", t_end=0.005, record_every=0.001, integrator="rk4", progress=False)
+np.save(sys.argv[1], np.stack([r.ds[k].values for k in ("q", "qd", "xhat", "tau", "s")]))
+"""
+
+
+def test_the_whole_loop_runs_uncompiled_and_agrees_with_the_compiled_kernel(tmp_path):
+    """NUMBA_DISABLE_JIT=1 runs every law and the loop as plain Python (so a breakpoint in a law stops there):
+    the stack arrays and bit casts fall back to numpy; the records agree with the compiled run's to float32."""
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / "uncompiled.npy"
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1", "CFTLAB_CACHE_DIR": str(tmp_path / "cache")}
+    p = subprocess.run([sys.executable, "-c", UNCOMPILED, str(out)], env=env, capture_output=True, text=True,
+                       timeout=1200)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "compiling the kernel" not in p.stdout   # nothing compiled
+    r = cft.simulate("paper", t_end=0.005, record_every=0.001, integrator="rk4", progress=False)
+    ref = np.stack([r.ds[k].values for k in ("q", "qd", "xhat", "tau", "s")])
+    got = np.load(out)
+    assert got.dtype == np.float32 and got.shape == ref.shape
+    np.testing.assert_array_equal(got, ref)

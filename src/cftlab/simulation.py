@@ -19,6 +19,7 @@ import numpy as np
 
 from .config import Scenario, load_scenario
 from .engine.assemble import SIGNALS
+from .engine.codegen import compile_seconds
 from .engine.tableau import RKC_DAMPING
 from .engine.tableau import n_steps as _n_steps
 from .errors import ConfigError, RuleError, ScenarioError
@@ -259,9 +260,11 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
 
     warm = threading.Thread(target=_warm_io, daemon=True)
     warm.start()
+    c_start = compile_seconds()   # kernel compile time is reported apart from the simulation's
     check_stab = _StabilityCheck(model, s) if (not s.adaptive and s.stability_check
                                                and model.layout.size <= STABILITY_CHECK_MAX) else None
     t0 = _time.perf_counter()
+    c0 = compile_seconds()
     k = 0
     status = "interrupted"
     stats = None
@@ -301,8 +304,9 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
         if not callable(progress):
             bar.close()
         if writer is not None:
-            writer.close(status, _time.perf_counter() - t0)
-    wall = _time.perf_counter() - t0
+            writer.close(status, _time.perf_counter() - t0 - (compile_seconds() - c0))
+    wall = _time.perf_counter() - t0 - (compile_seconds() - c0)
+    compile_s = compile_seconds() - c_start
     warm.join()
     if writer is not None:  # read lazily: the point of streaming is bounded memory
         return [Result.load(writer.path, lazy=True)]
@@ -310,6 +314,7 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
     out = []
     for b, seed in enumerate(seeds):
         ds = _dataset(model, sc, ts, rec[:, b], sig[:, b], lead, seed, wall, toml_text, draws[b], len(seeds))
+        ds.attrs["compile_time_s"] = float(compile_s)
         if stats is not None:
             ds.attrs.update(stats[b])
         if check_stab is not None and check_stab.worst is not None:

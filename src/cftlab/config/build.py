@@ -87,9 +87,11 @@ def build_system(sc: Any, check_graph: bool = True) -> Any:
         events = _part("events", lambda: EventSet(sc, topo, d))
         if check_graph:
             check_intervals(sc, events)
-    return System(topo, leaders, plant, nominal, np.asarray(sc.formation.offsets, float),
-                  FixedTimeObserver(sc.observer), ctrl, Actuator(sc.actuator), dist, s.integrator, record, events,
-                  damping=s.damping)
+    system = System(topo, leaders, plant, nominal, np.asarray(sc.formation.offsets, float),
+                    FixedTimeObserver(sc.observer), ctrl, Actuator(sc.actuator), dist, s.integrator, record, events,
+                    damping=s.damping)
+    system.scenario_name, system.controller_kind = sc.name, sc.controller.kind
+    return system
 
 
 def check_intervals(sc: Any, events: Any) -> None:

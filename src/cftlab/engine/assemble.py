@@ -267,17 +267,6 @@ for kk in range(k0, k1):
         FAIL[b] = kk + 1
         break
     @STEP_END@
-if FAIL[b] < 0 and final and k1 % stride == 0:
-    ts = k1 * h
-    leaders_at(PL, ts, G)
-    dist_law(PD, ts, dist)
-    Y = x
-    DY = KS[0]
-    wsig = True
-    for i in range(N):
-        @ROBOT@
-    r = k1 // stride - r0
-    @RECORD@
 """
 
 # The observer layer of step kk through every stage, then its update: its stage states into YS[m_] (stage 0: a
@@ -420,16 +409,16 @@ while r < rlim and r < nrt:
     for st in range(1, S + 1):
         for p in range(st):
             hTA[st, p] = h * TA[st, p]
-        combine_range(0, n, x, KS, Yb, st, hTA)
+        combine_range(np.int64(0), n, x, KS, Yb, st, hTA)
         if st == istf:
             for j in range(n):
                 Ys[j] = Yb[j]
         ts = t + TC[st] * h if st < S else tn
         Y = Yb
         DY = KS[st]
-        wsig = False
-        eval_robots(0, N, ts, Y, DY, SG, wsig, G, dist, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl,
-                    off, K, PL, PD, PO, PC, PA, PT, PN, PE)
+        wsig = np.bool_(False)
+        eval_robots(np.int64(0), N, ts, Y, DY, SG, wsig, G, dist, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin,
+                    cl, off, K, PL, PD, PO, PC, PA, PT, PN, PE)
     ST[b, 11] += S
     acc = 0.0
     for j in range(n):
@@ -521,13 +510,16 @@ ST[b, 2] = errold
 ST[b, 12] = r
 """
 
+# Calls of the separately compiled eval_robots pass np.int64(0) and np.bool_(...), never a literal 0 or True: numba
+# compiles one version of a callee per literal argument, and each version of eval_robots is a whole compile of
+# every robot law.
 # the first stage k_0 = f(t, x) of an adaptive step (at a call's start, and after a projection moved x)
 _FIRST_STAGE = """\
 ts = t
 Y = x
 DY = KS[0]
-wsig = False
-eval_robots(0, N, ts, Y, DY, SG, wsig, G, dist, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl,
+wsig = np.bool_(False)
+eval_robots(np.int64(0), N, ts, Y, DY, SG, wsig, G, dist, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl,
             off, K, PL, PD, PO, PC, PA, PT, PN, PE)
 ST[b, 11] += 1
 """
@@ -536,8 +528,8 @@ ST[b, 11] += 1
 _RECORD_AT = """\
 ts = RT[r]
 DY = DZ
-wsig = True
-eval_robots(0, N, ts, Y, DY, SG, wsig, G, dist, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl,
+wsig = np.bool_(True)
+eval_robots(np.int64(0), N, ts, Y, DY, SG, wsig, G, dist, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl,
             off, K, PL, PD, PO, PC, PA, PT, PN, PE)
 r_ = r
 r = r - rbase
@@ -789,6 +781,7 @@ class System:
                  controller: Any, actuator: Any, disturbance: Any, integrator: str = "rk4",
                  record: dict[str, str] | None = None, events: Any = None, damping: float | None = None) -> None:
         N = topology.n
+        self.scenario_name = self.controller_kind = ""   # set by the scenario that builds it (for the notice)
         self.events = events if events is not None and events.any else None
         self._no_events: Any = None
         d = plant.dof
@@ -996,7 +989,7 @@ class System:
         work = int(getattr(self.controller, "work_size", d))
         src = tmpl.replace("@PARTS@", parts).replace("@D@", str(d)).replace("@NC@", str(lay.nc))
         src = src.replace("@NW@", str(work)).replace("@NRS@", str(lay.n_rec)).replace("@LANES@", str(LANES))
-        src = src.replace("@NLB@", str(LOCAL_BLOCK * (2 * d + lay.nc))).replace("@LB@", str(LOCAL_BLOCK))
+        src = src.replace("@NLB@", str(self._nlb)).replace("@LB@", str(LOCAL_BLOCK))
         src = _expand(src, "LEADER_CALLS", calls)
         src = _expand(src, "STEPS", steps)
         src = _expand(src, "ADAPTIVE", _expand(_expand(_ADAPTIVE, "RECORD_AT", _RECORD_AT), "FIRST_STAGE",
@@ -1033,8 +1026,19 @@ class System:
     def kernel(self) -> Any:
         """The compiled kernel module (generated and disk-cached on first use)."""
         from .codegen import load_module
+        from .stack import stack_array
 
-        return load_module(f"loop_d{self.dof}", self.kernel_source(), self._laws())
+        return load_module(f"loop_d{self.dof}", self.kernel_source(), self._laws(), label=self.label,
+                           extra={"stack_array": stack_array})
+
+    @property
+    def label(self) -> str:
+        """The configuration in words (the compile notice names it): controller, robots, integrator."""
+        ctrl = self.controller_kind or type(self.controller).__name__
+        kind = getattr(self.plant, "kind", None) or type(self.plant).__name__
+        return (f"{self.scenario_name + ': ' if self.scenario_name else ''}{ctrl} controller, {self.n_robots} "
+                f"{kind} robots of {self.dof} joints, {self.tableau.name}"
+                f"{', events' if self.events is not None else ''}")
 
     def _consts(self) -> tuple[Any, ...]:
         lay = self.layout
@@ -1159,7 +1163,7 @@ class System:
         tab = self.tableau
         hA = np.ascontiguousarray(h * tab.A)
         hB = np.ascontiguousarray(h * tab.b)
-        fn = self.kernel.run_serial
+        fn = self._run_serial
         consts = self._consts()
         cc = np.ascontiguousarray(tab.c)
         if mode == "robots":
@@ -1167,7 +1171,7 @@ class System:
             return REC, RSIG, RLEAD, FAIL
         T = min(self.threads(), B) if mode == "samples" else 1
         if T <= 1:
-            fn(X, int(k0), int(k1), float(h), int(stride), bool(final), hA, hB, cc, REC, RSIG, RLEAD, FAIL, *consts)
+            fn(X, int(k0), int(k1), float(h), int(stride), bool(final), hA, hB, cc, REC, RSIG, RLEAD, FAIL, consts)
             return REC, RSIG, RLEAD, FAIL
         from concurrent.futures import ThreadPoolExecutor
 
@@ -1179,12 +1183,42 @@ class System:
             Sj = np.empty((nr, hi - lo, lay.n_robots, len(SIGNALS), lay.dof), dtype=np.float32)
             Lj = RLEAD if lo == 0 else np.zeros_like(RLEAD)
             fn(X[lo:hi], int(k0), int(k1), float(h), int(stride), bool(final), hA, hB, cc, Rj, Sj, Lj, FAIL[lo:hi],
-               *consts[:-1], self._event_params(lo, hi))
+               (*consts[:-1], self._event_params(lo, hi)))
             REC[:, lo:hi], RSIG[:, lo:hi] = Rj, Sj
 
         with ThreadPoolExecutor(T) as pool:
             list(pool.map(work, range(T)))
         return REC, RSIG, RLEAD, FAIL
+
+    @property
+    def _nlb(self) -> int:
+        """Length of the layered loop's block work array: q, qd (LOCAL_BLOCK, d) and the controller's state."""
+        return LOCAL_BLOCK * (2 * self.layout.dof + self.layout.nc)
+
+    def _run_serial(self, X: Arr, k0: int, k1: int, h: float, stride: int, final: bool, hA: Arr, hB: Arr, cc: Arr,
+                    REC: Any, RSIG: Any, RLEAD: Arr, FAIL: Any, consts: tuple[Any, ...]) -> None:
+        """The serial loop on the samples of ``X`` with its work arrays, then the record at ``k1`` when ``final``.
+
+        The kernel's loop (``run_serial_core``) runs without reference counting, so it cannot allocate: its work
+        arrays are made here. The record at ``k1`` is one evaluation of every robot (``eval_range``, compiled once
+        and shared with :meth:`rhs`), made here rather than in the loop so that the loop holds one copy of the
+        robots' laws, not two."""
+        k = self.kernel
+        lay = self.layout
+        B, n = X.shape
+        S, N, d, K = len(hB), lay.n_robots, lay.dof, len(self.leaders)
+        SG = np.empty((N, len(SIGNALS), d))
+        G = np.zeros((K, 3, d))
+        k.run_serial_core(X, k0, k1, h, stride, hA, hB, cc, REC, RSIG, RLEAD, FAIL, *consts, np.empty((S, n)),
+                          np.empty((1, S, n)), SG, G, np.zeros((1, S, K, 3, d)), np.zeros((1, S, d)),
+                          np.zeros((S + 2, self._nlb)), np.zeros(d))
+        if final and k1 % stride == 0:
+            r = k1 // stride - (k0 + stride - 1) // stride
+            DX = np.empty(n)
+            for b in range(B):
+                if FAIL[b] < 0:
+                    k.eval_range(0, N, k1 * h, X[b], DX, SG, True, G, *consts)
+                    k.record_one(r, b, X[b], SG, G, REC, RSIG, RLEAD, *consts[:5], consts[11])
 
     def spectral_radius(self, t: float, x: Arr, h: float | None = None, iterations: int = 30, seed: int = 0
                         ) -> float:
@@ -1455,8 +1489,8 @@ class System:
 
         def robots(lo: int, hi: int, ka: int, buf: Any) -> tuple[float, float]:
             t = time.perf_counter()
-            bad = k.local_steps(lo, hi, ka, min(ka + m, k1), h, stride, r0, x, BK, *buf, hA, hB, cc, SG, REC, RSIG,
-                                *consts) if hi > lo else 0.0
+            bad = k.local_steps_core(lo, hi, ka, min(ka + m, k1), h, stride, r0, x, BK, *buf, hA, hB, cc, SG, REC,
+                                     RSIG, *consts, np.zeros((S + 2, self._nlb))) if hi > lo else 0.0
             return bad, time.perf_counter() - t
 
         obad = obs(k0, bufs[0]) if k1 > k0 else 0.0
@@ -1485,8 +1519,8 @@ class System:
                     x[ox] = cur[0][0, 0, ox]
                     off = -(-ka // stride) - r0
                     fl = np.full(1, -1, dtype=np.int64)
-                    k.run_serial(X, ka, k1, h, stride, final, hA, hB, cc, REC[off:], RSIG[off:], RLEAD[off:], fl,
-                                 *consts)
+                    self._run_serial(X, ka, k1, h, stride, final, hA, hB, cc, REC[off:], RSIG[off:], RLEAD[off:], fl,
+                                     consts)
                     FAIL[0] = fl[0]
                     return
                 for kk in range(-(-ka // stride) * stride, kb, stride):

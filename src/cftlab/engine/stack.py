@@ -5,14 +5,18 @@
 sizes must be compile-time constants (the generated kernels pass their module constants ``D``, and the
 controller's state and work sizes as literals). Such an array has no reference count (the loops run with
 numba's NRT off), cannot alias the state arrays, and lives until the function returns; it must not be
-returned or stored. Measured on the paper run (RK4, 30,000 steps): 0.437 s against 0.538 s for the same
-scratch allocated on the heap and passed in (minimum of 7), bit-identical results.
+returned or stored. Against the same scratch allocated on the heap and passed in, the paper run is about a fifth
+faster with bit-identical results (CHANGELOG).
+
+With ``NUMBA_DISABLE_JIT=1`` (the whole loop in plain Python, for a debugger) ``stack_array`` is ``np.empty``.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import numba
+import numpy as np
 from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
@@ -21,8 +25,13 @@ from numba.np.arrayobj import make_array, populate_array
 __all__ = ["stack_array"]
 
 
+def _heap_array(rows: int, cols: int) -> Any:
+    """The uncompiled stand-in: a new array of the same shape."""
+    return np.empty(rows) if cols == 0 else np.empty((rows, cols))
+
+
 @intrinsic
-def stack_array(typingctx: Any, rows: Any, cols: Any) -> Any:
+def _stack_array(typingctx: Any, rows: Any, cols: Any) -> Any:
     """A float64 array of shape ``(rows,)`` (``cols == 0``) or ``(rows, cols)`` on the caller's stack."""
     if not isinstance(rows, types.IntegerLiteral) or not isinstance(cols, types.IntegerLiteral):
         return None
@@ -42,3 +51,6 @@ def stack_array(typingctx: Any, rows: Any, cols: Any) -> Any:
         return ary._getvalue()
 
     return arrty(rows, cols), codegen
+
+
+stack_array: Any = _heap_array if numba.config.DISABLE_JIT else _stack_array
