@@ -78,3 +78,41 @@ def test_bench_urdf_short(tmp_path):
     assert [r["scenario"] for r in res["closed_loop"]] == ["panda", "ur5", "paper"]
     assert res["closed_loop"][0]["N"] == 10 and res["closed_loop"][0]["d"] == 7
     assert "ratio = cftlab / Pinocchio" in proc.stdout
+
+
+def test_bench_compile_short(tmp_path):
+    """``benchmarks/bench_compile.py --short`` runs end to end (regression check of the script, not of the
+    numbers, which depend on the machine's load): every time and ratio it reports is finite and positive, every
+    target has a verdict, and its plain-numba baseline kernel of the paper loop agrees with the numpy oracle
+    ``ReferenceLoop`` within the tolerance the script states."""
+    out = tmp_path / "compile.json"
+    script = BENCH.parent / "bench_compile.py"
+    proc = subprocess.run([sys.executable, str(script), "--short", "--json", str(out)], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=HANG)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    assert "target (issue 26, item 2)" in proc.stdout
+    res = json.loads(out.read_text())
+    assert res["repeat"] == 1
+    assert set(res["quantities"]) == {"paper", "plugin", "panda", "warm", "baseline"}
+    for name, q in res["quantities"].items():
+        for kind in ("wall_s", "cpu_s"):
+            for stat in ("min", "median"):
+                v = q[kind][stat]
+                assert math.isfinite(v) and v > 0, (name, kind, stat, v)
+        for run in q["runs"]:
+            nums = [(p, v) for p, v in _numbers(run, name) if not p.endswith("compile_time_s") or name != "warm"]
+            bad = [(p, v) for p, v in nums if not (math.isfinite(v) and v > 0)]
+            assert not bad, bad
+    for name in ("paper", "plugin", "panda"):
+        assert res["quantities"][name]["compile_time_s"]["min"] > 0
+    assert res["quantities"]["plugin"]["runs"][0]["controller"] == "bench-smc"
+    bad = [(p, v) for p, v in _numbers(res["ratios"], "ratios") if not (math.isfinite(v) and v > 0)]
+    assert not bad, bad
+    assert len(res["targets"]) == 7
+    for t in res["targets"]:
+        assert math.isfinite(t["wall"]) and t["wall"] > 0 and math.isfinite(t["cpu"]) and t["cpu"] > 0, t
+    assert all(math.isfinite(v) and v >= 0 for v in res["load_before"] + res["load_after"])
+    check = res["check"]
+    assert check["agree"] is True
+    assert 0 <= check["max_abs_diff_q_qd"] <= check["tolerance"] <= 1e-9
+    assert check["max_abs_change_q_qd"] > 1e-3   # the horizon is long enough for the states to move
