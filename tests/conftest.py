@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
+
+# no test's output may depend on which test compiled a kernel first (tests/test_kernel_cache.py turns the
+# compile notice back on for its own processes)
+os.environ["CFTLAB_COMPILE_NOTICE"] = "0"
 
 import cftlab as cft
 

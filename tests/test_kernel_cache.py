@@ -106,7 +106,7 @@ def _run(tmp: Path, cache: Path, **env: str) -> subprocess.CompletedProcess[str]
     script = tmp / "run_kernel.py"
     script.write_text(RUN.format(tmp=str(tmp), source=SOURCE))
     e = {**os.environ, "CFTLAB_CACHE_DIR": str(cache), "CFTLAB_CACHE_SECRET": "a-test-secret-of-enough-length",
-         **env}
+         "CFTLAB_COMPILE_NOTICE": "1", **env}
     return subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=e, timeout=600)
 
 
@@ -116,6 +116,8 @@ def _value(p: subprocess.CompletedProcess[str]) -> str:
 
 
 def test_a_cold_compile_is_announced_on_a_non_terminal_stdout_and_a_warm_load_is_silent(tmp_path: Path) -> None:
+    quiet = _run(tmp_path, tmp_path / "quiet-cache", CFTLAB_COMPILE_NOTICE="0")
+    assert _value(quiet) == "4.0" and "compiling" not in quiet.stdout
     cache = tmp_path / "cache"
     cold = _run(tmp_path, cache)
     assert _value(cold) == "4.0"

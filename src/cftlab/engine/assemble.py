@@ -1200,9 +1200,10 @@ class System:
         """The serial loop on the samples of ``X`` with its work arrays, then the record at ``k1`` when ``final``.
 
         The kernel's loop (``run_serial_core``) runs without reference counting, so it cannot allocate: its work
-        arrays are made here. The record at ``k1`` is one evaluation of every robot (``eval_range``, compiled once
+        arrays are made here. The record at ``k1`` is one evaluation of every robot (``eval_robots``, compiled once
         and shared with :meth:`rhs`), made here rather than in the loop so that the loop holds one copy of the
-        robots' laws, not two."""
+        robots' laws, not two; called from Python rather than through a compiled wrapper, which would optimise
+        its code again when linking it."""
         k = self.kernel
         lay = self.layout
         B, n = X.shape
@@ -1217,7 +1218,7 @@ class System:
             DX = np.empty(n)
             for b in range(B):
                 if FAIL[b] < 0:
-                    k.eval_range(0, N, k1 * h, X[b], DX, SG, True, G, *consts)
+                    k.eval_robots(0, N, k1 * h, X[b], DX, SG, True, G, np.zeros(d), *consts)
                     k.record_one(r, b, X[b], SG, G, REC, RSIG, RLEAD, *consts[:5], consts[11])
 
     def spectral_radius(self, t: float, x: Arr, h: float | None = None, iterations: int = 30, seed: int = 0
@@ -1407,8 +1408,15 @@ class System:
                  np.ascontiguousarray(tab.P), 1.0 / (tab.error_order + 1), int(tab.stiff_stage),
                  float(tab.stability_limit))
         RT = np.ascontiguousarray(RT, dtype=float)
-        fn = self.kernel.run_adaptive
+        core = self.kernel.run_adaptive_core
         consts = self._consts()
+        n, S, N, d, K = lay.size, targs[0].shape[0] - 1, lay.n_robots, lay.dof, len(self.leaders)
+
+        def fn(*args: Any) -> None:
+            """run_adaptive_core with its work arrays (it runs without reference counting, so cannot make them)."""
+            core(*args, np.empty((S + 1, n)), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(S + 1),
+                 np.empty((N, len(SIGNALS), d)), np.zeros((K, 3, d)), np.zeros(d), np.zeros_like(targs[0]))
+
         head = (RT, int(rbase), int(rlim), float(tstop), float(rtol), ATOL, float(hmax), float(hmin), *targs)
         mode = mode or self.choose_mode(B)
         T = min(self.threads(), B) if mode == "samples" else 1
@@ -1527,7 +1535,7 @@ class System:
                     RLEAD[kk // stride - r0] = cur[1][kk - ka, 0]
                 obad = nobad
             if final and k1 % stride == 0:
-                k.eval_range(0, N, k1 * h, x, np.empty(x.size), SG, True, G, *consts)
+                k.eval_robots(0, N, k1 * h, x, np.empty(x.size), SG, True, G, np.zeros(d), *consts)
                 k.record_one(k1 // stride - r0, 0, x, SG, G, REC, RSIG, RLEAD, *consts[:5], consts[11])
 
     # ------------------------------------------------------------------ initial state and errors

@@ -28,8 +28,10 @@ The directory
 
 The compile
     The first compile of a kernel in a process prints ``compiling the kernel for <configuration> (once; cached in
-    <dir>)`` and then each entry point's time, on stdout whether or not it is a terminal;
-    :func:`compile_seconds` is the time spent so far, which the simulation reports apart from its own.
+    <dir>)`` and then each entry point's time, on stdout whether or not it is a terminal
+    (``CFTLAB_COMPILE_NOTICE=0`` silences it; the test suite does, so that no test's output depends on which
+    test compiled a kernel first); :func:`compile_seconds` is the (wall) time spent so far, which the
+    simulation reports apart from its own.
 """
 
 from __future__ import annotations
@@ -293,7 +295,7 @@ class _CompileMonitor:
         self.announced: set[str] = set()
         self.depth = threading.local()
         self.lock = threading.Lock()
-        self.quiet = False
+        self.quiet = os.environ.get("CFTLAB_COMPILE_NOTICE", "1") == "0"
 
     def listener(self) -> Any:
         from numba.core import event

@@ -163,6 +163,7 @@ def run_rosenbrock(system: Any, tab: RosenbrockTableau, X: Arr, ST: Arr, RT: Arr
     SG = np.zeros((N, len(SIGNALS), d))
     G = np.zeros((len(system.leaders), 3, d))
     DZ = np.empty(n)
+    dist = np.zeros(d)
 
     def f(t: float, Y: Arr) -> Arr:
         Y2 = np.ascontiguousarray(np.atleast_2d(Y))
@@ -171,7 +172,7 @@ def run_rosenbrock(system: Any, tab: RosenbrockTableau, X: Arr, ST: Arr, RT: Arr
         return DX.reshape(np.shape(Y))
 
     def record(r: int, b: int, t: float, x: Arr) -> None:
-        k.eval_range(0, N, float(t), x, DZ, SG, True, G, *consts)
+        k.eval_robots(0, N, float(t), x, DZ, SG, True, G, dist, *consts)
         k.record_one(r - rbase, b, x, SG, G, REC, RSIG, RLEAD, *consts[:5], consts[11])
 
     A, C, m, e = tab.transformed
