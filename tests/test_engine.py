@@ -363,3 +363,12 @@ def test_the_whole_loop_runs_uncompiled_and_agrees_with_the_compiled_kernel(tmp_
     got = np.load(out)
     assert got.dtype == np.float32 and got.shape == ref.shape
     np.testing.assert_array_equal(got, ref)
+
+
+def test_a_template_tag_that_is_missing_is_an_error_not_dropped_code():
+    from cftlab.engine.assemble import _expand
+
+    assert _expand("a\n    @X@\nb", "X", "y = 1\nz = 2") == "a\n    y = 1\n    z = 2\nb"
+    with pytest.raises(RuntimeError, match="no line @Y@"):
+        _expand("a\n    @X@\nb", "Y", "pass")
+    assert _expand("a", "Y", "pass", optional=True) == "a"

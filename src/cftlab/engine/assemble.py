@@ -212,14 +212,14 @@ def _robot_source(robot: str, ev: Any) -> str:
     interval's flags (computed once per stage by :data:`_EVENTS_STAGE`), so an interval where nothing happens
     costs a few branches. Without events the hooks vanish and the kernel is the event-free one."""
     if ev is None or not ev.any:
-        return _expand(_expand(robot, "EVENTS_AT", "qm = q\nqdm = qd"), "FAULT", "pass")
+        return _expand(_expand(robot, "EVENTS_AT", "qm = q\nqdm = qd", True), "FAULT", "pass", True)
     robot = robot.replace(_OBS_SUM, "PHI[c] += LD[p_] * (Y[jb + c] if (not net or indices[p_] == i) else "
                           "ENB[b, p_, c])")
     robot = robot.replace(_OBS_PIN, "acc = PHI[r_ * D + k] + BP[i] * (Y[bx + r_ * D + k] - G[ci, r_, k])")
     at = ("if noisy:\n    for k in range(D):\n        qn[k] = EQM[b, i, k]\n        qdn[k] = EQM[b, i, D + k]\n"
           "    qm = qn\n    qdm = qdn\nelse:\n    qm = q\n    qdm = qd")
     fault = "if act:\n    psi[k] = actuate_fault(AE, AB, AS, AV, iv, i, k, psi[k])"
-    return _expand(_expand(robot, "EVENTS_AT", at), "FAULT", fault)
+    return _expand(_expand(robot, "EVENTS_AT", at, True), "FAULT", fault, True)   # a piece has both, one or none
 
 
 # once per stage, before the robot loop: the interval and its tables (events only)
@@ -577,13 +577,16 @@ _FEATURE_SCRATCH = ("\nFB = stack_array(@NFB@, LANES)\nft = stack_array(@NFB@, 0
                     "fn = stack_array(@NFB@, 0)")
 
 
-def _expand(text: str, name: str, body: str) -> str:
+def _expand(text: str, name: str, body: str, optional: bool = False) -> str:
     """Replace every line ``<indent>@name@`` by ``body`` indented to the same column (a tag not alone on its
-    line stays). String search rather than a multi-line regex: 10x faster, 4 of the 5 ms of a kernel's text."""
+    line stays). A missing tag is an error unless ``optional``: a piece that lost its tag would otherwise drop
+    the code meant for it without a word. String search rather than a multi-line regex (10x faster)."""
     tag = f"@{name}@"
     j = text.find(tag)
     if j < 0:
-        return text
+        if optional:
+            return text
+        raise RuntimeError(f"kernel template: no line @{name}@ to expand (engine/assemble.py)")
     lines = body.splitlines()
     out, pos = [], 0
     while j >= 0:
@@ -877,7 +880,8 @@ class System:
         if not self.has_lanes:
             e = _E_HAT.format(e="e[k]", ed="ed[k]", qm="qm[k]", qdm="qdm[k]", i="i", xh="xh[k]", vh="vh[k]")
             one = "i0_ = i\nnl_ = 1\nl_ = 0"   # blocks of one robot (the plant pass, _PLANTS)
-            return _expand(_expand(_expand(robot, "E_HAT", e), "LANES", one), "LANE_COPY", "pass")
+            # (on any robot piece: each holds some of these tags)
+            return _expand(_expand(_expand(robot, "E_HAT", e, True), "LANES", one, True), "LANE_COPY", "pass", True)
         noisy = ev is not None and ev.any
         qm, qdm = (("(EQM[b, ii, k] if noisy else Y[oq + ii * D + k])",
                     "(EQM[b, ii, D + k] if noisy else Y[oqd + ii * D + k])") if noisy else
@@ -888,10 +892,10 @@ class System:
         off = int(self.controller.work_size) - nlv * self.dof
         copy = (f"for c_ in range({nlv}):\n    for k in range(D):\n"
                 f"        work[{off} + c_ * D + k] = PB[c_, l_ * D + k]")
-        robot = _expand(robot, "E_HAT", "e[k] = EB[l_ * D + k]\ned[k] = EDB[l_ * D + k]")
+        robot = _expand(robot, "E_HAT", "e[k] = EB[l_ * D + k]\ned[k] = EDB[l_ * D + k]", True)
         lanes = _expand(_expand(_LANES, "E_HAT_LANE", lane), "FEATURES_LANE",
                         "true_features(Y, oq + i * D, nl_, FB)" if self.plant.n_features else "pass")
-        return _expand(_expand(robot, "LANES", lanes), "LANE_COPY", copy)
+        return _expand(_expand(robot, "LANES", lanes, True), "LANE_COPY", copy, True)
 
     def _features(self, lane: bool, ev: Any) -> tuple[str, str, str]:
         """The robot models' features for robot i (docs/model.md §5): the code before its mass matrices, and the
@@ -955,13 +959,14 @@ class System:
         events = ev is not None and ev.any
 
         def laws(text: str, lane: bool) -> str:   # the features, bias forces, e_hat and the lanes, the events' hooks
+            # (on a robot piece, its local pass or its plant pass: each holds some of these tags)
             feat, ft, fn = self._features(lane, ev)
-            text = _expand(text, "FEATURES", feat).replace("@FT@", ft).replace("@FN@", fn)
-            text = _expand(text, "NOM_BIAS", _bias(self.nominal, "nom", fn))
-            text = _expand(text, "TRUE_BIAS", _bias(self.plant, "true", ft))
+            text = _expand(text, "FEATURES", feat, True).replace("@FT@", ft).replace("@FN@", fn)
+            text = _expand(text, "NOM_BIAS", _bias(self.nominal, "nom", fn), True)
+            text = _expand(text, "TRUE_BIAS", _bias(self.plant, "true", ft), True)
             nft = int(self.plant.n_features)
             text = _expand(text, "FEATURES_PLANT",
-                           f"for f_ in range({nft}):\n    ft[f_] = FB[f_, l_]" if nft else "pass")
+                           f"for f_ in range({nft}):\n    ft[f_] = FB[f_, l_]" if nft else "pass", True)
             return _robot_source(self._lane_source(text, ev), ev)
 
         robot = laws(_expand(_ROBOT, "LOCAL_PLANT", _LOCAL_PLANT), self.has_lanes)
@@ -984,7 +989,7 @@ class System:
             end = "remember(PE, b, kk + 1, x, oxi, N * 3 * D)"
         steps = _expand(_expand(_STEPS, "STEP_START", start), "STEP_END", end)
         steps = _expand(_expand(steps, "OBS_STAGES", obs_stages), "LOCAL_PASS", local)
-        steps = _expand(_expand(_expand(steps, "ROBOT", robot), "RECORD", record), "RECORD_LEAD", _RECORD_LEAD)
+        steps = _expand(steps, "RECORD_LEAD", _RECORD_LEAD)
         calls = "\n".join(f"    leader_{j}(PL[{j}], t, G)" for j in range(len(self.leaders.laws())))
         work = int(getattr(self.controller, "work_size", d))
         src = tmpl.replace("@PARTS@", parts).replace("@D@", str(d)).replace("@NC@", str(lay.nc))
