@@ -1,7 +1,6 @@
 """Bad input and misleading output (issue "Every bad input and fault handled as promised"): each case gives a
 one-line error with its exact exit code, or says plainly what a result holds."""
 
-import math
 
 import numpy as np
 import pytest
@@ -11,6 +10,7 @@ from typer.testing import CliRunner
 import cftlab as cft
 from cftlab.cli import app
 from cftlab.errors import ConfigError, ScenarioError
+from cftlab.results import seal_file
 
 runner = CliRunner()
 
@@ -31,7 +31,7 @@ def wrong_shape_leader(t):
 ])
 def test_python_leader_errors_are_one_line(fn, pattern):
     sc = cft.load_scenario("paper", [f'leaders.0={{kind = "python", target = "tests.test_bad_input:{fn}"}}',
-                                     "simulation.t_end=0.1"])
+                                     "simulation.t_end=0.1"], allow_python=True)
     with pytest.raises(ScenarioError, match=pattern) as info:
         cft.simulate(sc, seed=0, progress=False)
     assert "\n" not in str(info.value)
@@ -40,7 +40,7 @@ def test_python_leader_errors_are_one_line(fn, pattern):
 def test_python_leader_error_through_the_cli_exits_2(tmp_path):
     path = tmp_path / "s.toml"
     sc = cft.load_scenario("paper", ['leaders.0={kind = "python", target = "tests.test_bad_input:bad_leader"}',
-                                     "simulation.t_end=0.1"])
+                                     "simulation.t_end=0.1"], allow_python=True)
     path.write_text(sc.to_toml())
     r = runner.invoke(app, ["--allow-python", "run", str(path), "--out", str(tmp_path / "o"), "--no-progress"])
     assert r.exit_code == 2 and "raised RuntimeError" in r.output and "Traceback" not in r.output
@@ -76,12 +76,16 @@ def test_result_file_problems_are_one_line(tmp_path):
     assert r.exit_code == 2 and "is a directory" in r.output
     ds = xr.open_dataset(p).load()
     ds.drop_vars("tau").to_netcdf(tmp_path / "notau.nc")
+    r = runner.invoke(app, ["figures", str(tmp_path / "notau.nc"), "--no-fig11"])   # edited: the checksum says so
+    assert r.exit_code == 2 and "do not match the checksum" in r.output
+    seal_file(tmp_path / "notau.nc")   # edited and sealed again: the missing variable is named
     r = runner.invoke(app, ["figures", str(tmp_path / "notau.nc"), "--no-fig11"])
     assert r.exit_code == 2 and "variable 'tau' is missing" in r.output
     assert not (tmp_path / "figures").exists()
     bad = ds.copy()
     bad.attrs["scenario_toml"] = "this is = = not toml"
     bad.to_netcdf(tmp_path / "badtoml.nc")
+    seal_file(tmp_path / "badtoml.nc")
     r = runner.invoke(app, ["figures", str(tmp_path / "badtoml.nc")])
     assert r.exit_code == 2 and "scenario_toml is not valid TOML" in r.output
 
@@ -97,25 +101,67 @@ def test_figures_default_next_to_the_result_and_animate_suffix(tmp_path):
     assert not (tmp_path / "a.gif").exists()
 
 
-def test_result_naming_python_code_never_runs_it(tmp_path):
-    """A crafted result whose scenario names a python leader: summary and animate never import it, and the
-    Fig. 11 companion simulation is refused."""
+PROBE = """
+import os, pathlib
+pathlib.Path(os.environ["CFTLAB_PROBE_MARKER"]).write_text("imported")
+raise RuntimeError("the probe module was imported")
+"""
+
+
+@pytest.fixture
+def probe(tmp_path, monkeypatch):
+    """A module that exists and records (then refuses) its import: a marker file appears when it is imported."""
+    import sys
+
+    (tmp_path / "cftlab_probe_mod.py").write_text(PROBE)
+    marker = tmp_path / "imported.marker"
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("CFTLAB_PROBE_MARKER", str(marker))
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path))
+    sys.modules.pop("cftlab_probe_mod", None)
+    return marker
+
+
+def _crafted(tmp_path, how: str) -> str:
+    import tomli_w
+
     res = cft.simulate("paper", seed=0, t_end=0.1, progress=False)
     ds = res.ds.copy()
     sc = cft.load_scenario("paper").to_dict()
-    sc["leaders"][0] = {"kind": "python", "target": "evil_module_never_imported:f"}
-    import tomli_w
+    if how == "leader":
+        sc["leaders"][0] = {"kind": "python", "target": "cftlab_probe_mod:f"}
+    else:
+        sc["plugins"] = ["cftlab_probe_mod"]
     ds.attrs["scenario_toml"] = tomli_w.dumps(sc)
-    ds.to_netcdf(tmp_path / "crafted.nc")
-    import sys
-    for args in (["summary", str(tmp_path / "crafted.nc")],
-                 ["animate", str(tmp_path / "crafted.nc"), "--out", str(tmp_path / "a.gif"), "--frames", "3"]):
-        r = runner.invoke(app, args)
-        assert r.exit_code == 0, (args, r.output)
-    r = runner.invoke(app, ["figures", str(tmp_path / "crafted.nc"), "--out", str(tmp_path / "f")])
-    assert r.exit_code == 2 and "asks to import and run" in r.output
-    assert "evil_module_never_imported" not in sys.modules
-    assert math.isfinite(float(np.asarray(res.ds["q"]).sum()))
+    path = tmp_path / f"crafted-{how}.nc"
+    ds.to_netcdf(path)
+    seal_file(path)   # a valid checksum: the file is well-formed, only its content is hostile
+    return str(path)
+
+
+@pytest.mark.parametrize("how", ["leader", "plugin"])
+def test_result_naming_python_code_never_runs_it(tmp_path, probe, monkeypatch, how):
+    """A crafted result whose scenario names a module (as a python leader or a plugin): summary, animate and
+    figures --no-fig11 never import it, even with CFTLAB_ALLOW_PYTHON=1; Fig. 11's re-simulation is refused without
+    the opt-in and names the module; with the opt-in it says which module it imports before doing so."""
+    from cftlab.cli import main
+
+    path = _crafted(tmp_path, how)
+    monkeypatch.setenv("CFTLAB_ALLOW_PYTHON", "1")
+    for args in (["summary", path],
+                 ["animate", path, "--out", str(tmp_path / "a.gif"), "--frames", "3"],
+                 ["figures", path, "--no-fig11", "--out", str(tmp_path / "f")]):
+        assert main(args, standalone_mode=False) == 0, args
+        assert not probe.exists(), f"{args[0]} imported the module named by the result"
+    assert (tmp_path / "a.gif").is_file() and (tmp_path / "f" / "fig5.png").is_file()
+    monkeypatch.delenv("CFTLAB_ALLOW_PYTHON")
+    r = runner.invoke(app, ["figures", path, "--out", str(tmp_path / "g")])
+    assert r.exit_code == 2 and "names the Python module(s) 'cftlab_probe_mod'" in r.output
+    assert "--allow-python" in r.output and not probe.exists() and not (tmp_path / "g").exists()
+    r = runner.invoke(app, ["--allow-python", "figures", path, "--out", str(tmp_path / "g")])
+    assert "importing the Python module(s) 'cftlab_probe_mod' named by the result" in r.output
+    assert probe.exists()   # the opt-in was given and the module named: now it is imported
+    assert r.exit_code == 2 and not (tmp_path / "g").exists()
 
 
 def test_run_given_a_directory_says_so(tmp_path):
@@ -199,5 +245,6 @@ def test_result_without_scenario_toml(tmp_path):
     ds = res.ds.copy()
     del ds.attrs["scenario_toml"]
     ds.to_netcdf(tmp_path / "noscen.nc")
+    seal_file(tmp_path / "noscen.nc")
     r = runner.invoke(app, ["figures", str(tmp_path / "noscen.nc"), "--out", str(tmp_path / "f")])
     assert r.exit_code == 2 and "scenario_toml is missing or empty" in r.output

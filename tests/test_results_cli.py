@@ -44,6 +44,7 @@ def test_result_contents(short_run, paper):
 def test_save_load_round_trip(short_run, tmp_path):
     p = short_run.save(tmp_path / "sub" / "run.nc")
     back = cft.Result.load(p)
+    assert back.ds.attrs.pop("checksum").startswith("sha256:")   # added when written (verified on load)
     xr.testing.assert_identical(back.ds, short_run.ds)
     assert back.summary() == short_run.summary()
     assert not list((tmp_path / "sub").glob(".tmp-*"))
@@ -93,7 +94,7 @@ def test_cli_run_writes_outputs(tmp_path):
     r = runner.invoke(app, ["run", "paper", "--seed", "2", "--t-end", "0.2", "--out", str(out),
                             "--set", "controller.beta=45", "--no-progress"])
     assert r.exit_code == 0, r.output
-    assert sorted(p.name for p in out.iterdir()) == ["result.nc", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == [".cftlab-outputs.json", "result.nc", "summary.json"]
     summ = json.loads((out / "summary.json").read_text())
     assert summ["seed"] == 2 and summ["final_time"] == pytest.approx(0.2)
     res = cft.Result.load(out / "result.nc")

@@ -12,7 +12,7 @@ import xarray as xr
 from typer.testing import CliRunner
 
 import cftlab as cft
-from cftlab.cli import app
+from cftlab.cli import app, main
 
 runner = CliRunner()
 SHORT = ["--t-end", "0.2", "--no-progress"]
@@ -31,16 +31,23 @@ def test_second_run_into_a_locked_directory_is_refused(tmp_path):
     assert not any(out.iterdir())
 
 
-def test_existing_result_needs_force_and_stale_figures_go(tmp_path):
+def test_existing_result_needs_force_and_only_cftlabs_stale_files_go(tmp_path):
+    """--force replaces only what cftlab listed in .cftlab-outputs.json: its stale figures go, a user's file in
+    figures/ stays."""
+    import json
+
     out = tmp_path / "o"
-    assert runner.invoke(app, ["run", "paper", "--out", str(out), *SHORT]).exit_code == 0
-    (out / "figures").mkdir()
+    assert main(["run", "paper", "--out", str(out), *SHORT, "--figures"], standalone_mode=False) == 0
+    listed = json.loads((out / ".cftlab-outputs.json").read_text())["files"]
+    assert "result.nc" in listed and "figures/fig5.png" in listed
+    (out / "figures" / "mine.txt").write_text("user notes")
     r = runner.invoke(app, ["run", "paper", "--out", str(out), "--seed", "5", *SHORT])
     assert r.exit_code == 2 and "already holds a result; pass --force" in r.output
     assert cft.Result.load(out / "result.nc").seed == 0
-    r = runner.invoke(app, ["run", "paper", "--out", str(out), "--seed", "5", "--force", *SHORT])
-    assert r.exit_code == 0, r.output
-    assert cft.Result.load(out / "result.nc").seed == 5 and not (out / "figures").exists()
+    assert main(["run", "paper", "--out", str(out), "--seed", "5", "--force", *SHORT], standalone_mode=False) == 0
+    assert cft.Result.load(out / "result.nc").seed == 5
+    assert sorted(p.name for p in (out / "figures").iterdir()) == ["mine.txt"]   # cftlab's stale figures went
+    assert (out / "figures" / "mine.txt").read_text() == "user notes"
 
 
 def test_streamed_divergence_keeps_the_complete_run_and_says_where_it_stopped(tmp_path):
@@ -65,8 +72,9 @@ def test_streamed_run_is_renamed_when_complete(tmp_path):
     out = tmp_path / "o"
     r = runner.invoke(app, ["run", "paper", "--out", str(out), "--stream", *SHORT])
     assert r.exit_code == 0, r.output
-    assert sorted(p.name for p in out.iterdir()) == ["result.nc", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == [".cftlab-outputs.json", "result.nc", "summary.json"]
     assert cft.Result.load(out / "result.nc").attrs["status"] == "complete"
+    assert cft.results.verify_file(out / "result.nc")   # the streamed file is sealed with its checksum too
 
 
 @pytest.mark.parametrize("make_bad", ["file", "under-file", "read-only"])

@@ -161,11 +161,8 @@ class _OutDir:
             self.discard()
             _fail(f"--out = {str(out)!r}: the directory already holds a result; pass --force to replace it or "
                   "choose another --out")
-        stale = out / "figures"
-        if stale.is_dir() and force:
-            import shutil
-
-            shutil.rmtree(stale, ignore_errors=True)
+        # nothing is deleted here: a --force run replaces the files cftlab wrote only when it has succeeded
+        # (_publish), so a run that fails leaves the previous run's files as they were
 
     def discard(self) -> None:
         """Release the lock; remove the directory if this run created it and it is still empty."""
@@ -182,22 +179,110 @@ class _OutDir:
             self.fd = -1
 
 
-def _write_outputs(out: Path, files: dict[str, Any]) -> None:
-    """Write every output to a temporary name first, then rename all: no half-written directory."""
-    out.mkdir(parents=True, exist_ok=True)
-    tmps: list[tuple[str, Path]] = []
+OUTPUTS_MANIFEST = ".cftlab-outputs.json"
+
+
+def _write_error(path: Path, exc: BaseException) -> str:
+    """One line for a failed write (a full disk: OSError ENOSPC from Python, 'NetCDF: HDF error' from netCDF4)."""
+    text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    reason = getattr(exc, "strerror", None) or text
+    return (f"cannot write {str(path)!r} ({reason}; is the disk full?); nothing was replaced, the previous files "
+            "are as they were")
+
+
+def _check_out(out: Path, what: str = "--out") -> None:
+    """Refuse an output directory that cannot be one (a file, under a file, a symbolic link cftlab would follow)
+    before anything is computed."""
+    p = out
+    if p.is_symlink() and not p.is_dir():
+        _fail(f"{what} = {str(out)!r}: cannot write there (a symbolic link to something that is not a directory)")
+    if p.exists() and not p.is_dir():
+        _fail(f"{what} = {str(out)!r}: cannot write there (it exists and is not a directory)")
+    for parent in out.absolute().parents:
+        if parent.exists():
+            if not parent.is_dir():
+                _fail(f"{what} = {str(out)!r}: cannot write there ({str(parent)!r} is not a directory)")
+            break
+
+
+def _no_symlink(path: Path, what: str) -> None:
+    """cftlab never writes through a symbolic link it did not make (a symlinked figures/ would send the files
+    elsewhere)."""
+    if path.is_symlink():
+        _fail(f"{what} = {str(path)!r}: is a symbolic link; cftlab does not write through links it did not make "
+              "(remove the link or give --out a real directory)")
+
+
+def _read_manifest(out: Path) -> list[str]:
+    """The files a previous cftlab run wrote into ``out`` (relative names), from its outputs manifest."""
     try:
+        data = json.loads((out / OUTPUTS_MANIFEST).read_text())
+        files = data.get("files", []) if isinstance(data, dict) else []
+        return [f for f in files if isinstance(f, str) and ".." not in Path(f).parts and not Path(f).is_absolute()]
+    except (OSError, ValueError):
+        return []
+
+
+def _write_outputs(out: Path, files: dict[str, Any], manifest: bool = False,
+                   replaces: Any = lambda name: True) -> None:
+    """Write every output to a temporary name first, then rename all: no half-written directory.
+
+    ``files`` maps a name relative to ``out`` (``"figures/fig5.png"`` included) to a writer ``f(tmp_path)``.
+    A name is replaced by ``os.replace``, which never follows a symbolic link standing there. A write that
+    fails (a full disk, a read-only directory) leaves every previous file as it was and prints one line.
+    With ``manifest``, ``out/.cftlab-outputs.json`` lists what cftlab wrote there, and the files the previous
+    manifest listed that this run did not write again (its stale figures) are removed when ``replaces(name)``
+    says this write stands for them: only regular files cftlab listed, never a link or a file it did not write.
+    """
+    tmps: list[tuple[str, Path]] = []
+    name = ""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
         for name, writer in files.items():
-            fd, tmp = tempfile.mkstemp(prefix=f".tmp-{name}-", dir=out)
+            dest = out / name
+            if dest.parent != out:
+                if dest.parent.is_symlink():
+                    raise _Refused(f"{str(dest.parent)!r} is a symbolic link; cftlab does not write through links")
+                dest.parent.mkdir(exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".tmp-{dest.name}-", dir=dest.parent)
             os.close(fd)
             tmps.append((name, Path(tmp)))
             writer(Path(tmp))
             os.chmod(tmp, 0o644)
+        old = _read_manifest(out) if manifest else []
         for name, tmp in tmps:
             os.replace(tmp, out / name)
+        if manifest:
+            kept = [n for n in old if not replaces(n) and n not in files and (out / n).is_file()]
+            for name in old:
+                p = out / name
+                if (name in files or not replaces(name) or p.is_symlink() or not p.is_file()
+                        or p.parent.is_symlink()):
+                    continue
+                p.unlink(missing_ok=True)
+                if p.parent != out:
+                    try:
+                        p.parent.rmdir()   # only when empty
+                    except OSError:
+                        pass
+            fd, tmp = tempfile.mkstemp(prefix=".tmp-manifest-", dir=out)
+            os.close(fd)
+            tmps.append((OUTPUTS_MANIFEST, Path(tmp)))
+            Path(tmp).write_text(json.dumps({"format": "cftlab-outputs/1", "files": sorted([*files, *kept])},
+                                                indent=1) + "\n")
+            os.chmod(tmp, 0o644)
+            os.replace(tmp, out / OUTPUTS_MANIFEST)
+    except _Refused as exc:
+        _fail(f"--out = {str(out)!r}: {exc}")
+    except (OSError, RuntimeError) as exc:  # netCDF4 reports a full disk as RuntimeError('NetCDF: HDF error')
+        _fail(_write_error(out / name if name else out, exc))
     finally:
         for _, tmp in tmps:
             tmp.unlink(missing_ok=True)
+
+
+class _Refused(Exception):
+    """An output path cftlab will not write to."""
 
 
 @app.callback()
@@ -240,13 +325,29 @@ def run(scenario: ScenarioArg = "paper",
         progress: Annotated[bool, typer.Option(help="Show a progress bar on long runs.")] = True) -> None:
     """Simulate a scenario; write DIR/result.nc and DIR/summary.json and print a summary table.
 
-    Exit codes: 0 done, 2 bad input (nothing written), 3 the simulation diverged (nothing written, or a
-    streamed run's DIR/result.partial.nc with status = diverged)."""
-    from .errors import CftlabError
+    Exit codes: 0 done, 2 bad input or an output that cannot be written (nothing written, the previous run's
+    files as they were), 3 the simulation diverged (nothing written, or a streamed run's DIR/result.partial.nc
+    with status = diverged), 130 interrupted (nothing written). ``--force`` replaces only the files a previous
+    cftlab run listed in DIR/.cftlab-outputs.json, and only once this run has succeeded."""
+    from .errors import CftlabError, SimulationDiverged
 
     t_start = time.perf_counter()
     out_dir: Path | None = None
     lock: _OutDir | None = None
+    partial: Path | None = None
+
+    def failed(msg: str, code: int) -> None:
+        if stream and partial is not None and partial.exists():
+            from .sweep import _readable
+
+            if _readable(partial):
+                _console(stderr=True).print(f"partial result (status and last_time inside): {partial}")
+            else:   # a write that failed half-way: the file cannot be read, so it is not left behind
+                partial.unlink(missing_ok=True)
+        if lock is not None:
+            lock.discard()
+        _fail(msg, code)
+
     try:
         sc = _load_or_generate(scenario, set_, generate)
         ov = {k: v for k, v in (("simulation.dt", dt), ("simulation.t_end", t_end),
@@ -254,46 +355,70 @@ def run(scenario: ScenarioArg = "paper",
         if ov:
             sc = sc.with_overrides(ov)
         sc.topology().check()
+        _warn_questionable(sc)
         from .simulation import simulate
 
         stem = Path(scenario).stem if scenario.endswith(".toml") else sc.name
         out_dir = out if out is not None else Path("runs") / f"{stem}-seed{sc.simulation.seed}"
+        _check_out(out_dir)
+        if figures:
+            _no_symlink(out_dir / "figures", "--figures directory")
         lock = _OutDir(out_dir, force)
         partial = out_dir / "result.partial.nc"
+        if stream:
+            _no_symlink(partial, "--stream file")
         res = simulate(sc, sc.simulation.seed, progress=progress, stream_to=partial if stream else None)
     except CftlabError as exc:
-        if stream and out_dir is not None and (out_dir / "result.partial.nc").exists():
-            _console(stderr=True).print(f"partial result (status and last_time inside): {partial}")
-        if lock is not None:
-            lock.discard()
-        from .errors import SimulationDiverged
-
-        _fail(str(exc), 3 if isinstance(exc, SimulationDiverged) else 2)
-    summ = res.summary()
+        failed(str(exc), 3 if isinstance(exc, SimulationDiverged) else 2)
+    except KeyboardInterrupt:
+        failed("interrupted; nothing was written" + (" (the partial file is kept when readable)" if stream else ""),
+               130)
+    except SystemExit as exc:  # a python leader or plugin that calls sys.exit(): not a way to stop cftlab quietly
+        failed(f"the scenario's Python code called sys.exit({exc.code!r}) during the simulation; nothing was written",
+               2)
+    except (OSError, RuntimeError) as exc:   # a streamed run's write failing (a full disk)
+        if not stream or (not isinstance(exc, OSError) and not str(exc).startswith("NetCDF")):
+            raise
+        failed(_write_error(partial or out_dir or Path("."), exc), 2)
+    try:
+        summ = res.summary()
+    except CftlabError as exc:
+        failed(str(exc), 2)
     if convergence:
         from .convergence import convergence as check_convergence
 
         try:
             summ["convergence"] = check_convergence(sc, sc.simulation.seed, progress=progress)
         except CftlabError as exc:
-            lock.discard()
-            _fail(f"convergence check: {exc}", 3 if type(exc).__name__.endswith(("Diverged", "Small")) else 2)
+            failed(f"convergence check: {exc}", 3 if isinstance(exc, SimulationDiverged) else 2)
     summ["total_wall_time_s"] = time.perf_counter() - t_start
 
     def write_json(p: Path) -> None:
         p.write_text(json.dumps(summ, indent=2) + "\n")
 
+    from .results import Result, seal_file, write_netcdf
+
     files: dict[str, Any] = {"summary.json": write_json}
-    if not stream:
-        files["result.nc"] = lambda p: res.ds.to_netcdf(p, engine="netcdf4")
-    _write_outputs(out_dir, files)
     if stream:
         res.ds.close()
-        os.replace(partial, out_dir / "result.nc")
-        from .results import Result
 
+        def move_partial(p: Path) -> None:
+            seal_file(partial)
+            os.replace(partial, p)
+
+        files["result.nc"] = move_partial
+    else:
+        files["result.nc"] = lambda p: write_netcdf(res.ds, p)
+    try:
+        _write_outputs(out_dir, files, manifest=True,
+                       replaces=(lambda n: not n.startswith("figures/")) if figures else (lambda n: True))
+    except typer.Exit:
+        if stream and partial is not None and partial.exists():
+            partial.unlink(missing_ok=True)
+        lock.discard()
+        raise
+    if stream:
         res = Result.load(out_dir / "result.nc", lazy=True)
-    lock.release()
     con = _console()
     sim = sc.simulation
     how = f"rtol = {sim.rtol:g}" if sim.adaptive else f"dt = {sim.dt:g} s"
@@ -301,13 +426,79 @@ def run(scenario: ScenarioArg = "paper",
                                    f"t_end = {sim.t_end:g} s)"))
     con.print(f"wrote {out_dir / 'result.nc'} and {out_dir / 'summary.json'} "
               f"(total {time.perf_counter() - t_start:.1f} s)")
-    if figures:
-        _figures(res, out_dir / "figures", None, progress)
+    try:
+        if figures:
+            _figures(res, out_dir, "figures", None, progress, manifest=True)
+    finally:
+        lock.release()
 
 
-def _figures(res, out: Path, baseline_path: Path | None, progress: bool, fig11: bool = True) -> None:
+def _publish_dir(out: Path, render: Any) -> None:
+    """``render(tmpdir)`` writes the outputs into a private temporary directory inside ``out``; then every file it
+    wrote is renamed into ``out`` (a failure leaves the previous files as they were; no link is followed)."""
+    import shutil
+
     from .errors import CftlabError
+
+    tmpdir = None
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        tmpdir = Path(tempfile.mkdtemp(prefix=".tmp-out-", dir=out))
+        render(tmpdir)
+        files = {p.name: (lambda t, src=p: os.replace(src, t)) for p in sorted(tmpdir.iterdir()) if p.is_file()}
+        _write_outputs(out, files)
+    except CftlabError as exc:
+        _fail(str(exc))
+    except (OSError, RuntimeError) as exc:
+        _fail(_write_error(out, exc))
+    finally:
+        if tmpdir is not None:
+            shutil.rmtree(tmpdir, ignore_errors=True)
+
+
+def _check_seed(seed: int | None, opt: str = "--seed") -> None:
+    if seed is not None and not 0 <= seed < 2**63:
+        _fail(f"{opt} = {seed}: expected an integer 0 <= seed < 2**63 (the rule of simulation.seed)")
+
+
+def _warn_questionable(sc: Any) -> None:
+    """Accepted but probably not meant: one-line warnings (docs/reliability.md, "Questionable")."""
+    import warnings
+
+    from .errors import CftlabWarning
+
+    ini = sc.initial
+    q = getattr(ini, "q", None)
+    if q is not None:
+        flat = [abs(float(v)) for row in (q if isinstance(q[0], list) else [q]) for v in row]
+        if flat and max(flat) > 4 * math.pi:
+            warnings.warn(f"initial.q = {_short(q)}: joint angles of up to {max(flat):g} rad (more than two turns); "
+                          "the tracking errors are measured in rad, not modulo 2*pi", CftlabWarning, stacklevel=2)
+
+
+def _short(v: Any) -> str:
+    r = repr(v)
+    return r if len(r) <= 60 else r[:57] + "..."
+
+
+def _render_figures(res: Any, base: Any, dest: Path) -> tuple[dict[str, Any], Path]:
+    """Render the figures into a private temporary directory beside ``dest``; returns name -> writer (moves
+    the rendered file to the writer's temporary name)."""
     from .plots import save_figures
+
+    dest.mkdir(parents=True, exist_ok=True)
+    tmpdir = Path(tempfile.mkdtemp(prefix=".tmp-render-", dir=dest))
+    paths = save_figures(res, tmpdir, baseline=base)
+    return {Path(p).name: (lambda t, src=Path(p): os.replace(src, t)) for p in paths}, tmpdir
+
+
+def _figures(res, root: Path, sub: str, baseline_path: Path | None, progress: bool, fig11: bool = True,
+             manifest: bool = False) -> None:
+    """Figs. 5-11 of ``res`` into ``root/sub`` (``sub = ""``: into ``root``). Every file is rendered first and then
+    renamed into place: a failure leaves the previous figures as they were; no symbolic link is followed."""
+    import shutil
+
+    from .errors import CftlabError
     from .results import Result
     from .simulation import simulate
 
@@ -317,14 +508,39 @@ def _figures(res, out: Path, baseline_path: Path | None, progress: bool, fig11: 
             if baseline_path is not None:
                 base = Result.load(baseline_path)
             else:
+                from .config.loader import python_allowed
+
+                mods = res.named_modules()
+                if mods and not python_allowed():
+                    _fail(f"the result's scenario names the Python module(s) {', '.join(map(repr, mods))}; Fig. 11 "
+                          "re-simulates it, which imports them: pass --allow-python to allow that, --baseline "
+                          "RESULT, or --no-fig11 (opening a result never imports its code)")
+                if mods:
+                    _console(stderr=True).print("Fig. 11: importing the Python module(s) "
+                                                f"{', '.join(map(repr, mods))} named by the result (--allow-python)")
+                sc = res.resimulation_scenario().with_overrides({"controller.kind": "ft-no-compensation"})
                 _console(stderr=True).print("Fig. 11: simulating the ft-no-compensation companion run "
                                             f"(same scenario, seed {res.seed})")
-                sc = res.scenario.with_overrides({"controller.kind": "ft-no-compensation"})
                 base = simulate(sc, res.seed, progress=progress)
         except CftlabError as exc:
             _fail(str(exc))
-    paths = save_figures(res, out, baseline=base)
-    _console().print(f"wrote {len(paths)} figure files to {out}")
+    dest = root / sub if sub else root
+    _no_symlink(dest, "figures directory")
+    tmpdir = None
+    try:
+        try:
+            writers, tmpdir = _render_figures(res, base, root)
+        except CftlabError as exc:
+            _fail(str(exc))
+        except OSError as exc:
+            _fail(_write_error(dest, exc))
+        files = {(f"{sub}/{n}" if sub else n): w for n, w in writers.items()}
+        _write_outputs(root, files, manifest=manifest,
+                       replaces=(lambda n: n.startswith(f"{sub}/")) if sub else (lambda n: True))
+    finally:
+        if tmpdir is not None:
+            shutil.rmtree(tmpdir, ignore_errors=True)
+    _console().print(f"wrote {len(files)} figure files to {dest}")
 
 
 @app.command("figures")
@@ -342,9 +558,16 @@ def figures_cmd(result: Annotated[Path, typer.Argument(help="A result.nc written
     try:
         res = Result.load(result)
         res.check_variables(("q", "e", "tau", "xtilde", "x0"), "figures")
+        res.seed  # noqa: B018 - checks the attribute before anything is drawn
     except CftlabError as exc:
         _fail(str(exc))
-    _figures(res, out if out is not None else result.parent / "figures", baseline, progress, fig11)
+    if out is None:   # figures/ next to the result; listed in the run directory's outputs manifest if it has one
+        root = result.parent
+        _no_symlink(root / "figures", "figures directory")
+        _figures(res, root, "figures", baseline, progress, fig11, manifest=(root / OUTPUTS_MANIFEST).is_file())
+    else:
+        _check_out(out)
+        _figures(res, out, "", baseline, progress, fig11)
 
 
 @app.command()
@@ -358,17 +581,36 @@ def animate(result: Annotated[Path, typer.Argument(help="A result.nc written by 
 
     if out.suffix.lower() not in (".gif", ".mp4"):
         _fail(f"--out = {str(out)!r}: expected a .gif or .mp4 file name")
-    from .plots import animate as _animate
     from .results import Result
 
     if fps < 1 or frames < 2:
         _fail(f"--fps = {fps}, --frames = {frames}: expected fps >= 1 and frames >= 2")
+    _no_symlink(out, "--out")
+    _check_out(out.parent, "--out's directory")
     try:
         res = Result.load(result)
+        res.check_variables(("q", "x0"), "animate")
+        paths = _publish_animation(res, out, fps, frames)
     except CftlabError as exc:
         _fail(str(exc))
-    paths = _animate(res, out, fps=fps, frames=frames)
     _console().print("wrote " + ", ".join(str(p) for p in paths))
+
+
+def _publish_animation(res: Any, out: Path, fps: int, frames: int) -> list[Path]:
+    """Render the animation into a private temporary directory beside ``out``, then rename the files into place."""
+    import shutil
+
+    from .plots import animate as _animate
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmpdir = Path(tempfile.mkdtemp(prefix=".tmp-animate-", dir=out.parent))
+    try:
+        paths = _animate(res, tmpdir / out.name, fps=fps, frames=frames)
+        files = {Path(p).name: (lambda t, src=Path(p): os.replace(src, t)) for p in paths}
+        _write_outputs(out.parent, files)
+    finally:
+        shutil.rmtree(tmpdir, ignore_errors=True)
+    return [out.parent / Path(p).name for p in paths]
 
 
 @app.command("compare")
@@ -386,6 +628,7 @@ def compare_cmd(scenario: ScenarioArg = "paper",
     from .compare import compare, parse_seeds, table_rows, write_compare
     from .errors import CftlabError
 
+    _check_out(out)
     try:
         sc = _load(scenario, set_)
         seed_list = parse_seeds(seeds)
@@ -393,7 +636,7 @@ def compare_cmd(scenario: ScenarioArg = "paper",
         comp = compare(sc, ctr, seed_list, record_every=record_every, progress=progress)
     except CftlabError as exc:
         _fail(str(exc))
-    write_compare(comp, out)
+    _publish_dir(out, lambda d: write_compare(comp, d))
     t = Table(title=f"{sc.name}: mean ± std over seeds {seeds} ({len(seed_list)} runs per controller)",
               header_style="bold")
     t.add_column("metric")
@@ -419,6 +662,7 @@ def check(scenario: ScenarioArg = "paper", set_: SetOpt = None,
         topo = sc.topology()
         rep = topo.check()
         model = sc.build(check_graph=False)   # the events' intervals are reported below, not refused
+        mass_note = _check_mass_matrix(sc, model)
     except CftlabError as exc:
         _fail(str(exc))
     c, o = sc.controller, sc.observer
@@ -467,6 +711,7 @@ def check(scenario: ScenarioArg = "paper", set_: SetOpt = None,
     if hasattr(model.plant, "joint_limits"):
         t.add_row("references and initial range within the joint limits",
                   "ok" if not viol else "[bold yellow]no[/]: " + "; ".join(viol))
+    t.add_row("robots: M(q) positive definite (at q = 0 and the initial draw)", mass_note)
     t.add_row("integration", f"{sc.simulation.integrator}, dt = {sc.simulation.dt:g} s, "
               f"t_end = {sc.simulation.t_end:g} s, record every {sc.simulation.record_every:g} s")
     _console().print(t)
@@ -474,6 +719,31 @@ def check(scenario: ScenarioArg = "paper", set_: SetOpt = None,
         (a, b), msg = lost[0]
         _fail(f"events: on the interval [{a:g}, {b:g}) s the graph loses its assumptions: {msg}; set "
               "simulation.allow_assumption_violations = true to run anyway")
+
+
+def _check_mass_matrix(sc: Any, model: Any) -> str:
+    """Refuse a robot whose mass matrix M(q) is singular (for example a point mass on its joint's axis): the
+    closed loop inverts M at every step. Checked at q = 0 and at the initial draw of the scenario's seed."""
+    import numpy as np
+
+    from .errors import ScenarioError
+
+    q0 = np.asarray(sc.sample_initial(sc.simulation.seed)[0], dtype=float)
+    worst = math.inf
+    for q in (np.zeros_like(q0), q0):
+        M = np.asarray(model.plant.inertia(q), dtype=float)
+        ev = np.linalg.eigvalsh(0.5 * (M + np.swapaxes(M, -1, -2)))
+        lo, hi = ev[..., 0], ev[..., -1]
+        rel = np.where(np.isfinite(lo) & np.isfinite(hi) & (hi > 0), lo / np.where(hi > 0, hi, 1.0), -np.inf)
+        i = int(np.argmin(rel))
+        worst = min(worst, float(rel[i]))
+        if not rel[i] > 1e-12:
+            label = i + sc.graph.index_base
+            raise ScenarioError("robots.true", f"the mass matrix M(q) of robot {label} is singular at q = "
+                                f"{np.round(q[i], 4).tolist()} (eigenvalues {lo[i]:.3g} .. {hi[i]:.3g}): a body's "
+                                "mass lies on its joint's axis with no rotational inertia, so that joint moves "
+                                "nothing; give the body inertia or lock the joint")
+    return f"ok (smallest eigenvalue / largest >= {worst:.3g})"
 
 
 @app.command()
@@ -484,16 +754,28 @@ def summary(result: Annotated[Path, typer.Argument(help="A result.nc written by 
 
     try:
         res = Result.load(result)
+        status = str(res.attrs.get("status", "complete"))
+        summ = res.summary()
+        last, end = (_attr_float(res, "last_time"), _attr_float(res, "t_end")) if status != "complete" else (0, 0)
     except CftlabError as exc:
         _fail(str(exc))
-    status = res.attrs.get("status", "complete")
     con = _console()
     if status != "complete":
-        con.print(f"[bold red]status: {status}[/] — the run stopped at t = {float(res.attrs.get('last_time', 0)):g} s "
-                  f"of {float(res.attrs.get('t_end', 0)):g} s; the metrics below describe that part only")
-    con.print(_summary_table(res.summary(), f"{result} (status {status})"))
+        con.print(f"[bold red]status: {status}[/] — the run stopped at t = {last:g} s "
+                  f"of {end:g} s; the metrics below describe that part only")
+    con.print(_summary_table(summ, f"{result} (status {status})"))
     if status != "complete":
         raise typer.Exit(4)
+
+
+def _attr_float(res: Any, name: str) -> float:
+    from .errors import ResultError
+
+    v = res.attrs.get(name, 0.0)
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        raise ResultError(f"result: the attribute {name} = {v!r}: expected a number") from None
 
 
 @app.command()
@@ -566,6 +848,8 @@ def sweep(scenario: ScenarioArg,
     from .errors import CftlabError
     from .sweep import parse_grid, run_sweep
 
+    _check_out(out)
+    _check_seed(seed)
     try:
         sc = _load(scenario, None)
         grid = parse_grid(set_ or [])
@@ -593,17 +877,28 @@ def rerun(sweep_dir: Annotated[Path, typer.Argument(help="A sweep output directo
           sample: Annotated[int, typer.Argument(help="Global sample index (metrics.csv 'sample').")],
           out: Annotated[Path | None, typer.Option(help="Write result.nc and summary.json here.")] = None) -> None:
     """Rerun one sample of a sweep alone and print its metrics."""
-    from .errors import CftlabError
+    from .errors import CftlabError, SimulationDiverged
+    from .results import write_netcdf
     from .sweep import rerun as _rerun
 
-    try:
-        res = _rerun(sweep_dir, sample)
-    except (CftlabError, FileNotFoundError) as exc:
-        _fail(str(exc))
-    summ = res.summary()
     if out is not None:
-        _write_outputs(out, {"result.nc": lambda p: res.ds.to_netcdf(p, engine="netcdf4"),
-                             "summary.json": lambda p: p.write_text(json.dumps(summ, indent=2) + "\n")})
+        _check_out(out)
+        if (out / "result.nc").exists():
+            _fail(f"--out = {str(out)!r}: the directory already holds a result; choose another --out")
+
+    def announce(mods: list[str]) -> None:
+        _console(stderr=True).print(f"rerun: importing the Python module(s) {', '.join(map(repr, mods))} named by "
+                                    f"{sweep_dir / 'sweep.json'} (--allow-python)")
+
+    try:
+        res = _rerun(sweep_dir, sample, announce=announce)
+        summ = res.summary()
+    except CftlabError as exc:
+        _fail(str(exc), 3 if isinstance(exc, SimulationDiverged) else 2)
+    if out is not None:
+        _write_outputs(out, {"result.nc": lambda p: write_netcdf(res.ds, p),
+                             "summary.json": lambda p: p.write_text(json.dumps(summ, indent=2) + "\n")},
+                       manifest=True)
     _console().print(_summary_table(summ, f"sample {sample} of {sweep_dir} (seed {res.seed})"))
 
 
@@ -630,6 +925,8 @@ def study_fixed_time(scenario: ScenarioArg = "paper",
                      out: Annotated[Path, typer.Option(help="Output directory.")] = Path("runs/fixed-time"),
                      progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True) -> None:
     """Settling times against initial magnitudes 10^k per family, with T_e and T_f; prints the verdicts."""
+    _check_out(out)
+    _check_seed(seed)
     from rich.table import Table
 
     from .errors import CftlabError
@@ -701,6 +998,8 @@ def study_learning(scenario: ScenarioArg = "paper-learning",
                    out: Annotated[Path, typer.Option(help="Output directory (resumable).")] = Path("runs/learning"),
                    progress: Annotated[bool, typer.Option(help="Show progress bars.")] = True) -> None:
     """hfna against ft-no-compensation over alpha1 x beta: heat maps, CSV (resumable, seeded)."""
+    _check_out(out)
+    _check_seed(seed)
     from rich.table import Table
 
     from .errors import CftlabError
@@ -753,6 +1052,8 @@ def study_robustness(scenario: ScenarioArg = "paper",
                      out: Annotated[Path, typer.Option(help="Output directory (resumable).")] = Path("runs/robustness"),
                      progress: Annotated[bool, typer.Option(help="Show progress bars.")] = True) -> None:
     """Delay, noise and packet loss, one at a time, for each controller: final error, settling, chattering."""
+    _check_out(out)
+    _check_seed(seed)
     from rich.table import Table
 
     from .errors import CftlabError
@@ -800,6 +1101,9 @@ def converge(scenario: ScenarioArg = "paper",
     from .convergence import convergence as check_convergence
     from .errors import CftlabError, SimulationDiverged
 
+    _check_seed(seed)
+    if out is not None:
+        _check_out(out)
     try:
         sc = _load(scenario, set_)
         res = check_convergence(sc, seed, factor=factor, record_every=record_every, progress=progress)
@@ -893,8 +1197,13 @@ def _hide_dask(argv: list[str]) -> None:
                 sys.modules[name] = None  # type: ignore[assignment]
 
 
-def main() -> None:
-    """Entry point of the ``cftlab`` script."""
+def main(argv: list[str] | None = None, standalone_mode: bool = True) -> int:
+    """Entry point of the ``cftlab`` script: runs the command line and exits with its code.
+
+    ``standalone_mode=False`` (tests) returns the exit code instead of exiting and lets an unexpected exception
+    propagate. In the script, an exception that is not one of cftlab's one-line errors (a bug) prints one line
+    naming it (``CFTLAB_DEBUG=1`` shows the traceback) and exits 1; Ctrl-C exits 130 with one line.
+    """
     import atexit
     import gc
     import warnings
@@ -908,12 +1217,43 @@ def main() -> None:
     threshold = gc.get_threshold()
     gc.set_threshold(50_000, 20, 100)
     atexit.register(gc.freeze)
+    import click
+
     warnings.showwarning = _one_line_warning
-    _hide_dask(sys.argv)
+    args = list(sys.argv[1:] if argv is None else argv)
+    if standalone_mode:   # not in a test process, where other tests use Dask
+        _hide_dask(["cftlab", *args])
     try:
-        app(prog_name="cftlab")
+        try:
+            rv = app(args=args, prog_name="cftlab", standalone_mode=False)
+        except click.exceptions.ClickException as exc:  # usage errors: rich-formatted as typer does, exit 2
+            if not standalone_mode:
+                raise
+            from typer import rich_utils
+
+            rich_utils.rich_format_error(exc)
+            rv = exc.exit_code
+        except (click.exceptions.Abort, KeyboardInterrupt):
+            _console(stderr=True).print("[bold red]error:[/] interrupted", markup=True)
+            rv = 130
+        except Exception as exc:  # a bug: one line, not a traceback (CFTLAB_DEBUG=1 shows it)
+            if not standalone_mode or os.environ.get("CFTLAB_DEBUG") == "1":
+                raise
+            from rich.markup import escape
+
+            first = str(exc).splitlines()[0] if str(exc) else ""
+            _console(stderr=True).print(f"[bold red]error:[/] internal error ({type(exc).__name__}: "
+                                        f"{escape(first[:300])}); please report it "
+                                        "(CFTLAB_DEBUG=1 shows the traceback)",
+                                        markup=True, soft_wrap=True)
+            rv = 1
     finally:
         gc.set_threshold(*threshold)
+    code = rv if isinstance(rv, int) else 0
+    if standalone_mode:
+        sys.stdout.flush()
+        sys.exit(code)
+    return code
 
 
 if __name__ == "__main__":  # pragma: no cover

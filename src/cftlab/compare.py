@@ -29,23 +29,33 @@ METRICS = [
 ]
 
 
+MAX_SEEDS = 100_000
+
+
 def parse_seeds(text: str) -> list[int]:
     """``"0-9"`` -> 0..9, ``"1,4,7"`` -> [1, 4, 7], ``"0-2,8"`` -> [0, 1, 2, 8]."""
     seeds: list[int] = []
     try:
         for part in text.split(","):
             part = part.strip()
-            if "-" in part:
+            if "-" in part[1:]:
                 a, b = (int(x) for x in part.split("-", 1))
-                if b < a:
+                if b < a or a < 0:
                     raise ValueError
+                if b - a + 1 + len(seeds) > MAX_SEEDS:
+                    raise ConfigError(f"--seeds = {text!r}: {b - a + 1 + len(seeds)} seeds; expected at most "
+                                      f"{MAX_SEEDS:,} (each one is a simulation)")
                 seeds.extend(range(a, b + 1))
             elif part:
                 seeds.append(int(part))
+            if len(seeds) > MAX_SEEDS:
+                raise ConfigError(f"--seeds = {text!r}: more than {MAX_SEEDS:,} seeds (each one is a simulation)")
     except ValueError:
         raise ConfigError(f"--seeds = {text!r}: expected e.g. 0-9 or 1,4,7 (non-negative integers)") from None
     if not seeds or min(seeds) < 0:
         raise ConfigError(f"--seeds = {text!r}: expected at least one non-negative integer")
+    if max(seeds) >= 2**63:
+        raise ConfigError(f"--seeds = {text!r}: seed {max(seeds)} is not below 2**63 (the rule of simulation.seed)")
     return seeds
 
 

@@ -35,6 +35,16 @@ LEADERS: dict[str, type] = {}
 _VERSION = [0]
 
 
+def _refuse_builtin(what: str, kind: str, existing_module: str | None, module: str) -> None:
+    """A kind registered by a packaged module cannot be replaced by another module (a plugin registering
+    ``hfna`` would silently change what every scenario naming ``hfna`` runs)."""
+    if existing_module is not None and existing_module.startswith("cftlab") and existing_module != module:
+        from .errors import ConfigError
+
+        raise ConfigError(f"{what} kind = {kind!r}: already registered by {existing_module}; a plugin "
+                          f"({module}) cannot replace a packaged kind (choose another name)")
+
+
 def version() -> int:
     """Changes whenever a kind is registered (the scenario schema is rebuilt then)."""
     return _VERSION[0]
@@ -55,6 +65,8 @@ def register_controller(kind: str, cls: type, *, table: str | None = None,
         The sub-table ``controller.<table>`` holding its configuration (default: the kind, with ``-`` as ``_``).
     """
     tab = table or kind.replace("-", "_")
+    old = CONTROLLERS.get(kind)
+    _refuse_builtin("controller", kind, old.module if old else None, cls.__module__)
 
     def default_build(common: Any, sub: Any, n_robots: int, dof: int) -> Any:
         return cls(sub, n_robots=n_robots, dof=dof)
@@ -66,12 +78,16 @@ def register_controller(kind: str, cls: type, *, table: str | None = None,
 
 def register_robot(cls: type) -> None:
     """Make ``robots.model = cls.kind`` available (``cls.from_config(cfg, n_robots, g)`` builds it)."""
+    old = ROBOTS.get(cls.kind)
+    _refuse_builtin("robot", cls.kind, old.__module__ if old else None, cls.__module__)
     ROBOTS[cls.kind] = cls
     _VERSION[0] += 1
 
 
 def register_leader(cls: type) -> None:
     """Make ``[[leaders]] kind = cls.kind`` available (see :class:`cftlab.model.leaders.LeaderKind`)."""
+    old = LEADERS.get(cls.kind)
+    _refuse_builtin("leader", cls.kind, old.__module__ if old else None, cls.__module__)
     LEADERS[cls.kind] = cls
     _VERSION[0] += 1
 

@@ -25,7 +25,7 @@ from .errors import ResultError
 if TYPE_CHECKING:
     import xarray as xr
 
-__all__ = ["Result"]
+__all__ = ["Result", "file_checksum", "seal_file", "verify_file", "write_netcdf"]
 
 FORMAT = "cftlab-result/1"
 
@@ -50,29 +50,59 @@ class Result:
 
     @property
     def seed(self) -> int:
-        return int(self.ds.attrs["seed"])
+        """The run's seed (``ResultError`` when the attribute is missing or not a non-negative integer)."""
+        v = self.ds.attrs.get("seed")
+        try:
+            if isinstance(v, float | np.floating) and not float(v).is_integer():
+                raise ValueError
+            s = int(v)  # type: ignore[arg-type]
+            if isinstance(v, str | bytes) or s < 0 or s >= 2**63:
+                raise ValueError
+        except (TypeError, ValueError, OverflowError):
+            raise ResultError(f"result: the attribute seed = {v!r}: expected an integer 0 <= seed < 2**63") from None
+        return s
 
     @property
     def time(self) -> np.ndarray:
         return self.ds["time"].values
 
-    @property
-    def scenario(self):
-        """The resolved :class:`~cftlab.config.Scenario` this result was produced from."""
+    def _scenario_data(self) -> dict[str, Any]:
         import tomllib
-
-        from .config import Scenario
 
         text = self.ds.attrs.get("scenario_toml")
         if not isinstance(text, str) or not text.strip():
             raise ResultError("result: the attribute scenario_toml is missing or empty, so the scenario of this run "
                               "is unknown")
         try:
-            data = tomllib.loads(text)
+            return tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise ResultError(f"result: the attribute scenario_toml is not valid TOML ({exc})") from None
-        # never imports code named by the file (plugins, python leaders) unless this process already has it
-        return Scenario.from_dict(data, source="result")
+
+    @property
+    def scenario(self):
+        """The resolved :class:`~cftlab.config.Scenario` this result was produced from. Read as data: it never
+        imports or runs the Python code it names (plugins, python leaders), whatever the opt-in says."""
+        from .config import Scenario
+
+        return Scenario.from_dict(self._scenario_data(), source="result", allow_python=None)
+
+    def resimulation_scenario(self):
+        """The stored scenario for simulating it again: it may import the Python modules it names (see
+        :meth:`named_modules`) only with the opt-in (``--allow-python`` or ``CFTLAB_ALLOW_PYTHON=1``), which the
+        caller should announce naming them; without it such a scenario is refused with a one-line error."""
+        from .config import Scenario
+        from .config.loader import python_allowed
+
+        return Scenario.from_dict(self._scenario_data(), source="result", allow_python=python_allowed())
+
+    def named_modules(self) -> list[str]:
+        """The Python modules the stored scenario names (plugins, python leaders); re-simulating imports them."""
+        from .config.loader import named_modules
+
+        try:
+            return named_modules(self._scenario_data())
+        except ResultError:
+            return []
 
     def check_variables(self, names: tuple[str, ...], what: str) -> None:
         """Raise :class:`ResultError` naming the first of ``names`` missing from the file (needed for ``what``)."""
@@ -85,8 +115,12 @@ class Result:
         """Headline metrics (:func:`cftlab.metrics.summary`) plus the run's identity."""
         from .metrics import summary
 
+        try:
+            dt = float(self.ds.attrs.get("dt"))  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            raise ResultError(f"result: the attribute dt = {self.ds.attrs.get('dt')!r}: expected a number") from None
         out = {"scenario": self.ds.attrs.get("scenario_name"), "seed": self.seed,
-               "integrator": self.ds.attrs.get("integrator"), "dt": float(self.ds.attrs.get("dt")),
+               "integrator": self.ds.attrs.get("integrator"), "dt": dt,
                "n_robots": int(self.ds.sizes["robot"]), "status": self.ds.attrs.get("status")}
         out.update(summary(self.ds, **kwargs))
         if "wall_time_s" in self.ds.attrs:
@@ -104,7 +138,7 @@ class Result:
         fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".nc", dir=path.parent)
         os.close(fd)
         try:
-            self.ds.to_netcdf(tmp, engine="netcdf4")
+            write_netcdf(self.ds, Path(tmp))
             os.chmod(tmp, 0o644)
             os.replace(tmp, path)
         except BaseException:
@@ -113,11 +147,14 @@ class Result:
         return path
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str], lazy: bool = False) -> Result:
+    def load(cls, path: str | os.PathLike[str], lazy: bool = False, verify: bool = True) -> Result:
         """Read a result written by :meth:`save` or by a streamed run.
 
         ``lazy=False`` loads everything into memory and closes the file; ``lazy=True`` keeps the file
-        open and reads variables on access (bounded memory for large streamed runs).
+        open and reads variables on access (bounded memory for large streamed runs). ``verify`` checks the
+        file's ``checksum`` attribute (:func:`file_checksum`): a file whose variables or attributes changed after
+        cftlab wrote it raises :class:`ResultError`; a file without one (an interrupted streamed run's partial
+        file, a file from before checksums) is read with a :class:`~cftlab.errors.CftlabWarning`.
         """
         path = Path(path)
         if path.is_dir():
@@ -135,14 +172,107 @@ class Result:
 
                 with xr.open_dataset(path, engine="netcdf4") as ds:
                     ds = ds.load()
-        except (OSError, ValueError) as exc:
-            raise ResultError(f"result file {str(path)!r} is not a readable NetCDF file ({exc})") from None
+        except (OSError, ValueError, RuntimeError, KeyError, IndexError, TypeError) as exc:
+            raise ResultError(f"result file {str(path)!r} is not a readable NetCDF file "
+                              f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
         if ds.attrs.get("format") != FORMAT:
+            ds.close()
             raise ResultError(f"result file {str(path)!r} is not a cftlab result (format attribute "
                               f"{ds.attrs.get('format')!r}, expected {FORMAT!r})")
+        if verify:
+            try:
+                verify_file(path)
+            except ResultError:
+                ds.close()
+                raise
         return cls(ds)
 
     def __repr__(self) -> str:
         a = self.ds.attrs
         return (f"Result(scenario={a.get('scenario_name')!r}, seed={a.get('seed')}, "
                 f"robots={self.ds.sizes.get('robot')}, t=[0, {float(self.time[-1]):g}] s)")
+
+
+CHECKSUM_ATTR = "checksum"
+
+
+def file_checksum(path: str | os.PathLike[str]) -> str:
+    """``"sha256:<hex>"`` over a NetCDF file's content as stored: every variable (sorted by name: its name,
+    dtype, shape, raw bytes without masking or scaling, and its attributes) and every global attribute except
+    ``checksum`` itself. Read in slices of the first dimension (bounded memory for large streamed files)."""
+    import hashlib
+
+    import netCDF4
+
+    h = hashlib.sha256()
+
+    def attrs(obj: Any) -> None:
+        for k in sorted(obj.ncattrs()):
+            if obj is nc and k == CHECKSUM_ATTR:
+                continue
+            v = obj.getncattr(k)
+            h.update(f"attr {k}={np.asarray(v).dtype.str}:".encode())
+            h.update(v.encode() if isinstance(v, str) else np.ascontiguousarray(v).tobytes())
+
+    with netCDF4.Dataset(path) as nc:
+        nc.set_auto_maskandscale(False)
+        attrs(nc)
+        for name in sorted(nc.variables):
+            var = nc.variables[name]
+            h.update(f"var {name} {var.dtype} {var.shape}".encode())
+            attrs(var)
+            if var.ndim == 0:
+                h.update(np.ascontiguousarray(var[...]).tobytes())
+                continue
+            step = max(1, (64 << 20) // max(1, int(np.prod(var.shape[1:], dtype=np.int64)) * 8))
+            for a in range(0, var.shape[0], step):
+                block = var[a:a + step]
+                if var.dtype == str or block.dtype == object:
+                    h.update("\x00".join(map(str, np.asarray(block).ravel())).encode())
+                else:
+                    h.update(np.ascontiguousarray(block).tobytes())
+    return "sha256:" + h.hexdigest()
+
+
+def seal_file(path: str | os.PathLike[str]) -> str:
+    """Store :func:`file_checksum` of ``path`` in its ``checksum`` attribute (in place); returns it."""
+    import netCDF4
+
+    value = file_checksum(path)
+    with netCDF4.Dataset(path, "r+") as nc:
+        nc.setncattr(CHECKSUM_ATTR, value)
+    return value
+
+
+def verify_file(path: str | os.PathLike[str]) -> bool:
+    """True when the file's ``checksum`` attribute matches its content; False (with a one-line
+    :class:`~cftlab.errors.CftlabWarning`) when it has none; :class:`ResultError` when it does not match."""
+    import warnings
+
+    import netCDF4
+
+    from .errors import CftlabWarning
+
+    try:
+        with netCDF4.Dataset(path) as nc:
+            stored = nc.getncattr(CHECKSUM_ATTR) if CHECKSUM_ATTR in nc.ncattrs() else None
+        actual = file_checksum(path) if stored is not None else None
+    except (OSError, RuntimeError, ValueError, KeyError, IndexError, TypeError) as exc:
+        raise ResultError(f"result file {str(path)!r} is not a readable NetCDF file ({exc})") from None
+    if stored is None:
+        warnings.warn(f"result file {str(path)!r} has no checksum attribute (an interrupted streamed run, or a "
+                      "file written before checksums or by another tool): its content is not verified",
+                      CftlabWarning, stacklevel=2)
+        return False
+    if stored != actual:
+        raise ResultError(f"result file {str(path)!r}: checksum = {str(stored)[:20]!r}...: the variables do not "
+                          "match the checksum cftlab stored when it wrote the file (damaged, or edited afterwards)")
+    return True
+
+
+def write_netcdf(ds: xr.Dataset, path: Path) -> None:
+    """``ds.to_netcdf(path)`` followed by :func:`seal_file` (the checksum of what was written)."""
+    ds = ds.copy(deep=False)
+    ds.attrs.pop(CHECKSUM_ATTR, None)
+    ds.to_netcdf(path, engine="netcdf4")
+    seal_file(path)

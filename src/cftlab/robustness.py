@@ -85,6 +85,28 @@ def robustness_study(scenario: Any, controllers: Sequence[str] = ("hfna", "ft-no
     raw["simulation"]["stability_check"] = False
     if t_end is not None:
         raw["simulation"]["t_end"] = float(t_end)
+    from .errors import ScenarioError
+
+    def scenario_of(ctrl: str, factor: str | None, v: float) -> Any:
+        base = {**raw, "controller": {**raw["controller"], "kind": ctrl}}
+        if factor is None:
+            return type(sc).from_dict(base, sc.source)
+        kind, key, _, scale = FACTORS[factor]
+        event: dict[str, Any] = {"kind": kind, "t": 0.0, key: v * scale}
+        if kind == "sensor_noise":
+            event["sigma_qd"] = 10 * v
+        try:
+            return type(sc).from_dict({**base, "events": [event]}, sc.source)
+        except ScenarioError as exc:  # name the user's option, not the event key the study made of it
+            rule = exc.message.split(": ", 1)[-1] if ": " in exc.message else exc.message
+            raise ConfigError(f"--{factor} = {v:g}: {rule} (as {kind}.{key} = {v * scale:g})") from None
+
+    # every scenario of the study is validated before anything runs or any directory is made
+    scenarios = {(ctrl, None, 0.0): scenario_of(ctrl, None, 0.0) for ctrl in controllers}
+    for ctrl in controllers:
+        for factor in FACTORS:
+            for v in values[factor]:
+                scenarios[(ctrl, factor, v)] = scenario_of(ctrl, factor, v)
     out = Path(out)
     batch = min(samples, 8)
     stats: dict[str, Any] = {}
@@ -95,22 +117,18 @@ def robustness_study(scenario: Any, controllers: Sequence[str] = ("hfna", "ft-no
             return list(csv.DictReader(fh))
 
     for ctrl in controllers:
-        base = {**raw, "controller": {**raw["controller"], "kind": ctrl}}
-        none = type(sc).from_dict(base, sc.source)
+        none = scenarios[(ctrl, None, 0.0)]
         stats[f"{ctrl}/none"] = run_sweep(none, samples, seed, out / ctrl / "none", batch=batch, workers=workers,
                                           scheduler=scheduler, progress=progress, summarize=sample_metrics)
         rows0 = [r for r in read(out / ctrl / "none") if r["status"] == "ok"]
-        for factor, (kind, key, _, scale) in FACTORS.items():
+        for factor in FACTORS:
             if not values[factor]:
                 continue
             for v in [0.0, *values[factor]]:
                 if v == 0.0:
                     ok, failed = rows0, 0
                 else:
-                    event: dict[str, Any] = {"kind": kind, "t": 0.0, key: v * scale}
-                    if kind == "sensor_noise":
-                        event["sigma_qd"] = 10 * v
-                    s = type(sc).from_dict({**base, "events": [event]}, sc.source)
+                    s = scenarios[(ctrl, factor, v)]
                     path = out / ctrl / f"{factor}-{v:g}"
                     stats[f"{ctrl}/{factor}-{v:g}"] = run_sweep(s, samples, seed, path, batch=batch, workers=workers,
                                                                 scheduler=scheduler, progress=progress,

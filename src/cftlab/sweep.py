@@ -36,9 +36,9 @@ from typing import Any
 
 import numpy as np
 
-from .errors import CftlabError, ConfigError
+from .errors import ConfigError
 
-__all__ = ["SweepPlan", "parse_grid", "rerun", "run_sweep", "sample_seeds"]
+__all__ = ["SweepPlan", "check_scheduler", "parse_grid", "read_manifest", "rerun", "run_sweep", "sample_seeds"]
 
 MANIFEST = "cftlab-sweep/1"
 
@@ -279,18 +279,54 @@ def run_sweep(scenario: Any, samples: int, seed: int, out: str | os.PathLike[str
     for p in plan.points:
         sc.with_overrides(p) if p else sc
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out = {str(out)!r}: cannot write there (it exists and is not a directory)")
+    man_path = out / "sweep.json"
+    man = plan.manifest()
+    if man_path.exists() or man_path.is_symlink():  # resume: the directory must hold this very sweep
+        old = read_manifest(out)
+        for k in man:
+            if old.get(k, "datasets" if k == "store" else None) != man[k]:  # "store" is newer than format 1
+                raise ConfigError(f"sweep directory {str(out)!r} holds a different sweep ({k!r} differs); "
+                                  "use another --out or the same arguments")
     client = None
     if scheduler:  # connect before anything is written: an unreachable scheduler leaves nothing behind
+        check_scheduler(scheduler)
         try:
             from dask.distributed import Client
         except ImportError as exc:  # pragma: no cover - depends on the extra
             raise ConfigError("--scheduler needs Dask: pip install 'cftlab[dask]'") from exc
         try:
             client = Client(scheduler, timeout="5s")
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError) as exc:
             raise ConfigError(f"--scheduler = {scheduler!r}: cannot connect ({type(exc).__name__}: "
                               f"{str(exc).splitlines()[0] if str(exc) else 'no answer'})") from None
     (out / "samples").mkdir(parents=True, exist_ok=True)
+    lock_fd = _lock(out)
+    try:
+        return _run_locked(out, plan, client, workers, progress, max_chunks, scenario, samples, man_path, man)
+    finally:
+        os.close(lock_fd)
+
+
+def _lock(out: Path) -> int:
+    """An exclusive ``flock`` on the sweep directory: a second sweep into it is refused (it would compute the
+    same samples again, and its clean-up of temporary files could delete the other's)."""
+    import fcntl
+
+    fd = os.open(out, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        raise ConfigError(f"--out = {str(out)!r}: another sweep is writing into this directory; wait for it or "
+                          "choose another --out") from None
+    return fd
+
+
+def _run_locked(out: Path, plan: SweepPlan, client: Any, workers: int, progress: bool, max_chunks: int | None,
+                scenario: Any, samples: int, man_path: Path, man: dict[str, Any]) -> dict[str, Any]:
+    store = plan.store
     for stale in (out / "samples").glob(".tmp-*"):  # left by a process killed while writing
         stale.unlink(missing_ok=True)
     for f in (out / "samples").glob("*.nc"):  # a damaged sample file is computed again
@@ -301,21 +337,13 @@ def run_sweep(scenario: Any, samples: int, seed: int, out: str | os.PathLike[str
             json.loads(f.read_text())
         except (ValueError, OSError):
             f.unlink(missing_ok=True)
-    man_path = out / "sweep.json"
-    man = plan.manifest()
-    if man_path.exists():
-        old = json.loads(man_path.read_text())
-        for k in man:
-            if old.get(k, "datasets" if k == "store" else None) != man[k]:  # "store" is newer than format 1
-                raise ConfigError(f"sweep directory {str(out)!r} holds a different sweep ({k!r} differs); "
-                                  "use another --out or the same arguments")
-    else:
+    if not man_path.exists():
         _atomic_write(man_path, lambda p: p.write_text(json.dumps(man, indent=1)))
     points = plan.points
     todo = [(p, ix) for p, ix in plan.chunks() if not all(_done(out, i) for i in ix)]
     if max_chunks is not None:
         todo = todo[:max_chunks]
-    skipped = plan.n_total - sum(len(ix) for _, ix in todo)
+    skipped = sum(1 for i in range(plan.n_total) if _done(out, i))  # samples, not chunks, already done
     n_done, n_failed, n_computed = skipped, 0, 0
     t0 = time.perf_counter()
     bar = _SweepBar(plan.n_total, skipped, progress)
@@ -455,16 +483,85 @@ def _write_tables(out: Path, plan: SweepPlan) -> None:
         _atomic_write(out / "sweep.nc", lambda p: combined.to_netcdf(p, engine="netcdf4"))
 
 
-def rerun(out: str | os.PathLike[str], index: int):
-    """Rerun one sample of a finished or partial sweep alone; returns its :class:`~cftlab.results.Result`."""
+SCHEMES = ("tcp", "tls", "ucx", "inproc", "ws", "wss")
+
+
+def check_scheduler(address: str) -> None:
+    """Refuse a Dask scheduler address that is not ``scheme://host:port`` with a known scheme (one line)."""
+    from urllib.parse import urlsplit
+
+    try:
+        u = urlsplit(address)
+        port = u.port
+    except ValueError:
+        u, port = None, None
+    if u is None or u.scheme not in SCHEMES or not u.hostname or (port is None and u.scheme != "inproc"):
+        raise ConfigError(f"--scheduler = {address!r}: expected a Dask scheduler address scheme://host:port with "
+                          f"scheme one of {', '.join(SCHEMES)} (e.g. tcp://127.0.0.1:8786)")
+
+
+def read_manifest(out: str | os.PathLike[str]) -> dict[str, Any]:
+    """``out/sweep.json``, checked: a missing, truncated or hand-edited manifest raises a one-line ConfigError."""
+    path = Path(out) / "sweep.json"
+    where = f"sweep manifest {str(path)!r}"
+    if not path.exists():
+        raise ConfigError(f"{where} does not exist (not a sweep directory?)")
+    if path.is_symlink() or not path.is_file():
+        raise ConfigError(f"{where} is not a regular file")
+    try:
+        man = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ConfigError(f"{where} is not valid JSON ({str(exc).splitlines()[0]}); it is damaged or partial: "
+                          "remove the directory (or sweep.json) and start the sweep again") from None
+    if not isinstance(man, dict) or man.get("format") != MANIFEST:
+        fmt = man.get("format") if isinstance(man, dict) else None
+        raise ConfigError(f"{where}: format = {fmt!r}, expected {MANIFEST!r} (not a cftlab sweep)")
+    rules = {"scenario_toml": str, "samples": int, "seed": int, "grid": list, "batch": int}
+    for key, typ in rules.items():
+        v = man.get(key)
+        if not isinstance(v, typ) or isinstance(v, bool):
+            raise ConfigError(f"{where}: {key} = {str(v)[:40]!r}: expected a {typ.__name__} (damaged or edited)")
+    if not 1 <= man["samples"] <= 10**7 or not 1 <= man["batch"] or not 0 <= man["seed"] < 2**63:
+        raise ConfigError(f"{where}: samples = {man['samples']}, batch = {man['batch']}, seed = {man['seed']}: "
+                          "expected 1 <= samples <= 10**7, batch >= 1, 0 <= seed < 2**63")
+    for item in man["grid"]:
+        if not (isinstance(item, list) and len(item) == 2 and isinstance(item[0], str) and isinstance(item[1], list)
+                and item[1]):
+            raise ConfigError(f"{where}: grid item {str(item)[:40]!r}: expected [key, [values...]]")
+    if not isinstance(man.get("store", "datasets"), str):
+        raise ConfigError(f"{where}: store = {man.get('store')!r}: expected a string")
+    return man
+
+
+def rerun(out: str | os.PathLike[str], index: int, announce: Callable[[list[str]], None] | None = None):
+    """Rerun one sample of a finished or partial sweep alone; returns its :class:`~cftlab.results.Result`.
+
+    The manifest is data: if its scenario names Python modules (plugins, python leaders), rerunning imports
+    them, which needs the opt-in (``--allow-python`` or ``CFTLAB_ALLOW_PYTHON=1``); ``announce(modules)`` is
+    called before they are imported.
+    """
+    import tomllib
+
+    from .config.loader import named_modules, python_allowed
     from .simulation import simulate
 
-    man = json.loads((Path(out) / "sweep.json").read_text())
-    if man.get("format") != MANIFEST:
-        raise CftlabError(f"{out}: not a cftlab sweep directory")
+    man = read_manifest(out)
+    try:
+        data = tomllib.loads(man["scenario_toml"])
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"sweep manifest {str(Path(out) / 'sweep.json')!r}: scenario_toml is not valid TOML "
+                          f"({exc})") from None
+    mods = named_modules(data)
+    if mods and not python_allowed():
+        raise ConfigError(f"sweep manifest {str(Path(out) / 'sweep.json')!r} names the Python module(s) "
+                          f"{', '.join(map(repr, mods))}; rerunning imports and runs them: pass --allow-python "
+                          "(CLI) or set CFTLAB_ALLOW_PYTHON=1 if you trust this sweep")
     plan = SweepPlan(man["scenario_toml"], man["samples"], man["seed"], [(k, v) for k, v in man["grid"]],
                      man["batch"], man.get("store", "datasets"))
     if not 0 <= index < plan.n_total:
         raise ConfigError(f"sample = {index}: expected 0..{plan.n_total - 1}")
     p, k = divmod(index, plan.samples)
-    return simulate(_scenario_for(plan.scenario_toml, plan.points[p]), plan.seeds[k], progress=False)
+    if mods and announce is not None:
+        announce(mods)
+    sc = _scenario_for(plan.scenario_toml, plan.points[p], allow_python=bool(mods))
+    return simulate(sc, plan.seeds[k], progress=False)

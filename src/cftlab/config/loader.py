@@ -16,31 +16,51 @@ from pydantic import ValidationError
 
 from ..errors import RuleError, ScenarioError
 
-__all__ = ["apply_overrides", "from_dict", "load_scenario", "packaged_scenarios", "parse_override"]
+__all__ = ["apply_overrides", "from_dict", "load_scenario", "named_modules", "packaged_scenarios", "parse_override"]
 
 
-def python_allowed(flag: bool = False) -> bool:
+def python_allowed(flag: bool | None = False) -> bool:
     """May a scenario import the Python modules it names? Only with ``allow_python=True``, ``--allow-python`` or
-    ``CFTLAB_ALLOW_PYTHON=1`` (a module this process has already imported is always fine: no new code runs)."""
+    ``CFTLAB_ALLOW_PYTHON=1``. ``flag=None`` marks a scenario read from data (a result file, a sweep manifest):
+    never, whatever the environment says. A module this process has already imported needs the opt-in like any
+    other (``builtins:input`` or ``sys:exit`` named as a python leader would otherwise run)."""
     import os
 
+    if flag is None:
+        return False
     return flag or os.environ.get("CFTLAB_ALLOW_PYTHON") == "1"
 
 
-def check_importable(key: str, module: str, allow: bool) -> None:
-    """Refuse to import ``module`` named by a scenario unless allowed or already imported."""
-    import sys
-
-    if module in sys.modules or python_allowed(allow):
+def check_importable(key: str, module: str, allow: bool | None) -> None:
+    """Refuse to import (or call into) ``module`` named by a scenario unless allowed (see :func:`python_allowed`)."""
+    if python_allowed(allow):
         return
+    if allow is None:
+        raise ScenarioError(key, f"= {module!r}: this scenario was read from a data file (a result or a sweep "
+                            "manifest), which never imports or runs the Python code it names")
     raise ScenarioError(key, f"= {module!r}: the scenario asks to import and run this Python module; "
                         "allow it with --allow-python (CLI), allow_python=True (Python) or CFTLAB_ALLOW_PYTHON=1")
 
 
-def from_dict(data: dict[str, Any], source: str = "<memory>", allow_python: bool = False) -> Any:
+def named_modules(data: dict[str, Any]) -> list[str]:
+    """The Python modules a raw scenario mapping names (``plugins`` and the ``python`` leaders' targets)."""
+    mods: list[str] = []
+    plugins = data.get("plugins", [])
+    if isinstance(plugins, list):
+        mods += [p for p in plugins if isinstance(p, str)]
+    leaders = data.get("leaders", [])
+    for lc in leaders if isinstance(leaders, list) else ():
+        if isinstance(lc, dict) and lc.get("kind") == "python" and isinstance(lc.get("target"), str):
+            mods.append(lc["target"].partition(":")[0])
+    return list(dict.fromkeys(mods))
+
+
+def from_dict(data: dict[str, Any], source: str = "<memory>", allow_python: bool | None = False) -> Any:
     """Validate a raw mapping into a scenario (schema, then the cross-table rules).
 
-    ``allow_python``: let the scenario import the modules it names (``plugins``, ``python`` leaders).
+    ``allow_python``: let the scenario import the modules it names (``plugins``, ``python`` leaders); ``None``
+    for a scenario read from data, which never imports them (its plugins must then be imported already for the
+    kinds they register to validate).
     """
     from .schema import scenario_model
 
@@ -58,7 +78,7 @@ def from_dict(data: dict[str, Any], source: str = "<memory>", allow_python: bool
     return sc
 
 
-def _import_plugins(data: dict[str, Any], allow: bool) -> None:
+def _import_plugins(data: dict[str, Any], allow: bool | None) -> None:
     """Import the modules listed in ``plugins`` (they register their parts) before the schema is built."""
     import importlib
 
@@ -66,6 +86,8 @@ def _import_plugins(data: dict[str, Any], allow: bool) -> None:
     if not isinstance(plugins, list) or not all(isinstance(p, str) for p in plugins):
         raise ScenarioError("plugins", f"= {_short(plugins)}: expected a list of module names")
     for k, name in enumerate(plugins):
+        if allow is None:   # data: the kinds of an already-imported plugin validate, nothing is imported
+            continue
         check_importable(f"plugins.{k}", name, allow)
         try:
             importlib.import_module(name)
@@ -140,8 +162,8 @@ def load_scenario(name_or_path: str | Path, overrides: list[str] | dict[str, Any
     """Load a packaged scenario by name (``"paper"``) or a TOML file by path, then apply overrides.
 
     ``allow_python=True`` lets the scenario import the Python modules it names (``plugins``, ``python``
-    leaders); without it such a scenario is refused with a one-line error (a module already imported by this
-    process is fine).
+    leaders); without it such a scenario is refused with a one-line error (also for a module this process has
+    already imported).
     """
     text, source = _read(name_or_path)
     try:

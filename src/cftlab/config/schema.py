@@ -216,7 +216,7 @@ class ScenarioBase(Config):
     events: list[event_config] = Field(default_factory=list)   # type: ignore[valid-type]
 
     _source: str = PrivateAttr(default="<memory>")
-    _allow_python: bool = PrivateAttr(default=False)
+    _allow_python: bool | None = PrivateAttr(default=False)
 
     @property
     def dof(self) -> int:
@@ -295,6 +295,11 @@ class ScenarioBase(Config):
         if s.record_every > s.t_end * (1 + 1e-9):
             return [("simulation.record_every", f"= {s.record_every}: expected <= t_end = {s.t_end} (otherwise only "
                      "t = 0 is recorded)")]
+        ratio = s.t_end / s.record_every
+        if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
+            return [("simulation.record_every", f"= {s.record_every}: expected a divisor of simulation.t_end = "
+                     f"{s.t_end} (t_end / record_every = {ratio:.6g} is not a whole number, so the last record "
+                     "would not be at t_end and the final metrics would describe an earlier time)")]
         return []
 
 
@@ -330,7 +335,7 @@ def _scenario_methods() -> None:
     from .build import build_system, sample_initial, topology
     from .loader import apply_overrides, from_dict
 
-    def from_dict_(cls: type, data: dict[str, Any], source: str = "<memory>", allow_python: bool = False
+    def from_dict_(cls: type, data: dict[str, Any], source: str = "<memory>", allow_python: bool | None = False
                    ) -> ScenarioBase:
         """Validate a raw mapping; raises :class:`~cftlab.errors.ScenarioError` naming the first problem."""
         return from_dict(data, source, allow_python)
