@@ -22,8 +22,9 @@ __all__ = ["apply_overrides", "from_dict", "load_scenario", "named_modules", "pa
 def python_allowed(flag: bool | None = False) -> bool:
     """May a scenario import the Python modules it names? Only with ``allow_python=True``, ``--allow-python`` or
     ``CFTLAB_ALLOW_PYTHON=1``. ``flag=None`` marks a scenario read from data (a result file, a sweep manifest):
-    never, whatever the environment says. A module this process has already imported needs the opt-in like any
-    other (``builtins:input`` or ``sys:exit`` named as a python leader would otherwise run)."""
+    never, whatever the environment says. A python leader's target needs the opt-in even when its module is
+    already imported (``builtins:input`` or ``sys:exit`` would otherwise run); a plugin this process has already
+    imported is not imported again (no code runs), so it needs none."""
     import os
 
     if flag is None:
@@ -85,9 +86,11 @@ def _import_plugins(data: dict[str, Any], allow: bool | None) -> None:
     plugins = data.get("plugins", [])
     if not isinstance(plugins, list) or not all(isinstance(p, str) for p in plugins):
         raise ScenarioError("plugins", f"= {_short(plugins)}: expected a list of module names")
+    import sys
+
     for k, name in enumerate(plugins):
-        if allow is None:   # data: the kinds of an already-imported plugin validate, nothing is imported
-            continue
+        if allow is None or name in sys.modules:   # nothing is imported: no code runs
+            continue   # (data: the kinds of an already-imported plugin validate; the others are unknown kinds)
         check_importable(f"plugins.{k}", name, allow)
         try:
             importlib.import_module(name)
@@ -162,8 +165,8 @@ def load_scenario(name_or_path: str | Path, overrides: list[str] | dict[str, Any
     """Load a packaged scenario by name (``"paper"``) or a TOML file by path, then apply overrides.
 
     ``allow_python=True`` lets the scenario import the Python modules it names (``plugins``, ``python``
-    leaders); without it such a scenario is refused with a one-line error (also for a module this process has
-    already imported).
+    leaders); without it such a scenario is refused with a one-line error (a python leader also when its module
+    is already imported; a plugin already imported by this process is not imported again, so it is fine).
     """
     text, source = _read(name_or_path)
     try:
