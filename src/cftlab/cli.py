@@ -714,6 +714,10 @@ def check(scenario: ScenarioArg = "paper", set_: SetOpt = None,
     t.add_row("robots: M(q) positive definite (at q = 0 and the initial draw)", mass_note)
     t.add_row("integration", f"{sc.simulation.integrator}, dt = {sc.simulation.dt:g} s, "
               f"t_end = {sc.simulation.t_end:g} s, record every {sc.simulation.record_every:g} s")
+    if lost:   # the title does not say "valid" for a run whose graph loses its assumptions on an interval
+        t.title = (f"scenario {sc.name} ({sc.source}): Assumptions 1-2 lost on {len(lost)} events interval(s)"
+                   + (" (allowed by simulation.allow_assumption_violations)"
+                      if sc.simulation.allow_assumption_violations else ""))
     _console().print(t)
     if lost and not sc.simulation.allow_assumption_violations:
         (a, b), msg = lost[0]
@@ -1217,7 +1221,10 @@ def main(argv: list[str] | None = None, standalone_mode: bool = True) -> int:
     threshold = gc.get_threshold()
     gc.set_threshold(50_000, 20, 100)
     atexit.register(gc.freeze)
-    import click
+    try:   # Typer >= 0.2x vendors Click as typer._click; its exceptions are those classes
+        from typer import _click as click
+    except ImportError:  # pragma: no cover - older Typer on Click
+        import click
 
     warnings.showwarning = _one_line_warning
     args = list(sys.argv[1:] if argv is None else argv)
@@ -1227,8 +1234,6 @@ def main(argv: list[str] | None = None, standalone_mode: bool = True) -> int:
         try:
             rv = app(args=args, prog_name="cftlab", standalone_mode=False)
         except click.exceptions.ClickException as exc:  # usage errors: rich-formatted as typer does, exit 2
-            if not standalone_mode:
-                raise
             from typer import rich_utils
 
             rich_utils.rich_format_error(exc)

@@ -35,23 +35,29 @@ MAX_SEEDS = 100_000
 def parse_seeds(text: str) -> list[int]:
     """``"0-9"`` -> 0..9, ``"1,4,7"`` -> [1, 4, 7], ``"0-2,8"`` -> [0, 1, 2, 8]."""
     seeds: list[int] = []
-    try:
-        for part in text.split(","):
-            part = part.strip()
+    count = 0
+    ranges: list[tuple[int, int]] = []
+    bad = ConfigError(f"--seeds = {text!r}: expected e.g. 0-9 or 1,4,7 (non-negative integers)")
+    for part in text.split(","):
+        part = part.strip()
+        try:
             if "-" in part[1:]:
                 a, b = (int(x) for x in part.split("-", 1))
-                if b < a or a < 0:
-                    raise ValueError
-                if b - a + 1 + len(seeds) > MAX_SEEDS:
-                    raise ConfigError(f"--seeds = {text!r}: {b - a + 1 + len(seeds)} seeds; expected at most "
-                                      f"{MAX_SEEDS:,} (each one is a simulation)")
-                seeds.extend(range(a, b + 1))
             elif part:
-                seeds.append(int(part))
-            if len(seeds) > MAX_SEEDS:
-                raise ConfigError(f"--seeds = {text!r}: more than {MAX_SEEDS:,} seeds (each one is a simulation)")
-    except ValueError:
-        raise ConfigError(f"--seeds = {text!r}: expected e.g. 0-9 or 1,4,7 (non-negative integers)") from None
+                a = b = int(part)
+            else:
+                continue
+        except ValueError:
+            raise bad from None
+        if b < a or a < 0:
+            raise bad
+        ranges.append((a, b))
+        count += b - a + 1
+    if count > MAX_SEEDS:   # counted before any list is made (0-99999999999 would not fit in memory)
+        raise ConfigError(f"--seeds = {text!r}: {count:,} seeds; expected at most {MAX_SEEDS:,} (each one is a "
+                          "simulation)")
+    for a, b in ranges:
+        seeds.extend(range(a, b + 1))
     if not seeds or min(seeds) < 0:
         raise ConfigError(f"--seeds = {text!r}: expected at least one non-negative integer")
     if max(seeds) >= 2**63:

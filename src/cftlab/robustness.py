@@ -98,7 +98,10 @@ def robustness_study(scenario: Any, controllers: Sequence[str] = ("hfna", "ft-no
         try:
             return type(sc).from_dict({**base, "events": [event]}, sc.source)
         except ScenarioError as exc:  # name the user's option, not the event key the study made of it
+            import re
+
             rule = exc.message.split(": ", 1)[-1] if ": " in exc.message else exc.message
+            rule = re.sub(r" \(in [^()]*\)$", "", rule)
             raise ConfigError(f"--{factor} = {v:g}: {rule} (as {kind}.{key} = {v * scale:g})") from None
 
     # every scenario of the study is validated before anything runs or any directory is made

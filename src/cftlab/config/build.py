@@ -57,7 +57,7 @@ def build_system(sc: Any, check_graph: bool = True) -> Any:
 
     for k, lc in enumerate(sc.leaders):
         if lc.kind == "python":
-            check_importable(f"leaders.{k}.target", lc.target.partition(":")[0], sc._allow_python)
+            check_importable(f"leaders.{k}.target", lc.target, sc._allow_python)
     topo = topology(sc)
     if check_graph:
         topo.check()

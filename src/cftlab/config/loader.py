@@ -39,7 +39,7 @@ def check_importable(key: str, module: str, allow: bool | None) -> None:
     if allow is None:
         raise ScenarioError(key, f"= {module!r}: this scenario was read from a data file (a result or a sweep "
                             "manifest), which never imports or runs the Python code it names")
-    raise ScenarioError(key, f"= {module!r}: the scenario asks to import and run this Python module; "
+    raise ScenarioError(key, f"= {module!r}: the scenario asks to import and run this Python code; "
                         "allow it with --allow-python (CLI), allow_python=True (Python) or CFTLAB_ALLOW_PYTHON=1")
 
 

@@ -37,7 +37,7 @@ class SimulationCfg(Config):
     seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
     backend: str = "auto"
     record_khat: bool = False
-    rtol: PosFloat = 1e-6
+    rtol: Annotated[float, Field(gt=0, lt=1, allow_inf_nan=False)] = 1e-6   # relative: 1 or more means none
     atol: PosFloat | dict[str, PosFloat] = 1e-8
     max_step: PosFloat | None = None
     min_step: PosFloat = 1e-12
