@@ -80,8 +80,8 @@ def script(args: list[str], cwd: Path | None = None, env: dict[str, str] | None 
            preexec_fn=None, timeout: float = 900) -> Outcome:
     """``cftlab ARGS`` as a subprocess of the installed console script."""
     assert SCRIPT.is_file(), f"the console script {SCRIPT} is not installed (pip install -e .)"
-    full = {**os.environ, "COLUMNS": "300", **(env or {})}
-    full.pop("CFTLAB_DEBUG", None)
+    full = {k: v for k, v in os.environ.items() if k != "CFTLAB_DEBUG"}
+    full.update({"COLUMNS": "300", **(env or {})})
     r = subprocess.run([str(SCRIPT), *args], cwd=cwd, env=full, capture_output=True, text=True, timeout=timeout,
                        preexec_fn=preexec_fn)
     return Outcome(r.returncode, r.stdout, r.stderr)
@@ -99,3 +99,23 @@ def tree(root: Path) -> dict[str, bytes | None]:
         else:
             out[rel] = p.read_bytes()
     return out
+
+
+PROBE = """
+import os, pathlib
+pathlib.Path(os.environ["CFTLAB_PROBE_MARKER"]).write_text("imported")
+raise RuntimeError("the probe module was imported")
+"""
+
+
+def make_probe(tmp_path: Path, monkeypatch, name: str = "cftlab_probe_mod") -> Path:
+    """A module ``name`` that exists and records its import (a marker file appears), then raises; importable in
+    this process and in subprocesses. Returns the marker's path."""
+    (tmp_path / f"{name}.py").write_text(PROBE)
+    marker = tmp_path / f"{name}.imported"
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("CFTLAB_PROBE_MARKER", str(marker))
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path))
+    monkeypatch.delenv("CFTLAB_ALLOW_PYTHON", raising=False)
+    sys.modules.pop(name, None)
+    return marker

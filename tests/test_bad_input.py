@@ -12,6 +12,8 @@ from cftlab.cli import app
 from cftlab.errors import ConfigError, ScenarioError
 from cftlab.results import seal_file
 
+from .clitools import make_probe
+
 runner = CliRunner()
 
 
@@ -101,25 +103,10 @@ def test_figures_default_next_to_the_result_and_animate_suffix(tmp_path):
     assert not (tmp_path / "a.gif").exists()
 
 
-PROBE = """
-import os, pathlib
-pathlib.Path(os.environ["CFTLAB_PROBE_MARKER"]).write_text("imported")
-raise RuntimeError("the probe module was imported")
-"""
-
-
 @pytest.fixture
 def probe(tmp_path, monkeypatch):
     """A module that exists and records (then refuses) its import: a marker file appears when it is imported."""
-    import sys
-
-    (tmp_path / "cftlab_probe_mod.py").write_text(PROBE)
-    marker = tmp_path / "imported.marker"
-    monkeypatch.syspath_prepend(str(tmp_path))
-    monkeypatch.setenv("CFTLAB_PROBE_MARKER", str(marker))
-    monkeypatch.setenv("PYTHONPATH", str(tmp_path))
-    sys.modules.pop("cftlab_probe_mod", None)
-    return marker
+    return make_probe(tmp_path, monkeypatch)
 
 
 def _crafted(tmp_path, how: str) -> str:

@@ -1222,9 +1222,10 @@ def main(argv: list[str] | None = None, standalone_mode: bool = True) -> int:
     gc.set_threshold(50_000, 20, 100)
     atexit.register(gc.freeze)
     try:   # Typer >= 0.2x vendors Click as typer._click; its exceptions are those classes
-        from typer import _click as click
+        from typer._click.exceptions import ClickException
+        from typer.core import Abort
     except ImportError:  # pragma: no cover - older Typer on Click
-        import click
+        from click.exceptions import Abort, ClickException
 
     warnings.showwarning = _one_line_warning
     args = list(sys.argv[1:] if argv is None else argv)
@@ -1233,12 +1234,12 @@ def main(argv: list[str] | None = None, standalone_mode: bool = True) -> int:
     try:
         try:
             rv = app(args=args, prog_name="cftlab", standalone_mode=False)
-        except click.exceptions.ClickException as exc:  # usage errors: rich-formatted as typer does, exit 2
+        except ClickException as exc:  # usage errors: rich-formatted as typer does, exit 2
             from typer import rich_utils
 
             rich_utils.rich_format_error(exc)
             rv = exc.exit_code
-        except (click.exceptions.Abort, KeyboardInterrupt):
+        except (Abort, KeyboardInterrupt):
             _console(stderr=True).print("[bold red]error:[/] interrupted", markup=True)
             rv = 130
         except Exception as exc:  # a bug: one line, not a traceback (CFTLAB_DEBUG=1 shows it)

@@ -59,7 +59,9 @@ class Result:
             if isinstance(v, str | bytes) or s < 0 or s >= 2**63:
                 raise ValueError
         except (TypeError, ValueError, OverflowError):
-            raise ResultError(f"result: the attribute seed = {v!r}: expected an integer 0 <= seed < 2**63") from None
+            shown = v.item() if isinstance(v, np.generic) else v
+            raise ResultError(f"result: the attribute seed = {shown!r}: expected an integer 0 <= seed < "
+                              "2**63") from None
         return s
 
     @property
@@ -172,7 +174,7 @@ class Result:
 
                 with xr.open_dataset(path, engine="netcdf4") as ds:
                     ds = ds.load()
-        except (OSError, ValueError, RuntimeError, KeyError, IndexError, TypeError) as exc:
+        except (OSError, ValueError, RuntimeError, KeyError, IndexError, TypeError, AttributeError) as exc:
             raise ResultError(f"result file {str(path)!r} is not a readable NetCDF file "
                               f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
         if ds.attrs.get("format") != FORMAT:
@@ -257,7 +259,7 @@ def verify_file(path: str | os.PathLike[str]) -> bool:
         with netCDF4.Dataset(path) as nc:
             stored = nc.getncattr(CHECKSUM_ATTR) if CHECKSUM_ATTR in nc.ncattrs() else None
         actual = file_checksum(path) if stored is not None else None
-    except (OSError, RuntimeError, ValueError, KeyError, IndexError, TypeError) as exc:
+    except (OSError, RuntimeError, ValueError, KeyError, IndexError, TypeError, AttributeError) as exc:
         raise ResultError(f"result file {str(path)!r} is not a readable NetCDF file ({exc})") from None
     if stored is None:
         warnings.warn(f"result file {str(path)!r} has no checksum attribute (an interrupted streamed run, or a "
