@@ -12,7 +12,7 @@ from cftlab.cli import app
 from cftlab.errors import ConfigError, ScenarioError
 from cftlab.results import seal_file
 
-from .clitools import make_probe
+from .clitools import cli, make_probe
 
 runner = CliRunner()
 
@@ -44,8 +44,10 @@ def test_python_leader_error_through_the_cli_exits_2(tmp_path):
     sc = cft.load_scenario("paper", ['leaders.0={kind = "python", target = "tests.test_bad_input:bad_leader"}',
                                      "simulation.t_end=0.1"], allow_python=True)
     path.write_text(sc.to_toml())
-    r = runner.invoke(app, ["--allow-python", "run", str(path), "--out", str(tmp_path / "o"), "--no-progress"])
-    assert r.exit_code == 2 and "raised RuntimeError" in r.output and "Traceback" not in r.output
+    r = cli(["--allow-python", "run", str(path), "--out", str(tmp_path / "o"), "--no-progress"])
+    assert r.code == 2
+    assert r.one_line_error().startswith("error: leaders.0.target = 'tests.test_bad_input:bad_leader' raised "
+                                         "RuntimeError at t = 0.05")
     assert not (tmp_path / "o").exists()
 
 

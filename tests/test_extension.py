@@ -5,6 +5,7 @@ The controller is a computed-torque PID on the observer errors, with one state b
 the error), so the test also exercises user-declared state.
 """
 
+import re
 from typing import Annotated, Any, ClassVar, NamedTuple
 
 import numpy as np
@@ -119,7 +120,6 @@ def test_a_law_that_allocates_is_a_one_line_error(tmp_path):
     line, nothing written)."""
     import pytest
 
-    from cftlab.cli import app
     from cftlab.errors import ConfigError
 
     sc = cft.load_scenario("paper", ["controller.kind=test-allocating", "simulation.t_end=0.01"])
@@ -131,10 +131,11 @@ def test_a_law_that_allocates_is_a_one_line_error(tmp_path):
     text = cft.load_scenario("paper").to_toml()
     path.write_text(text.replace("plugins = []", 'plugins = ["tests.test_extension"]')
                     .replace('kind = "hfna"', 'kind = "test-allocating"'))
-    r = CliRunner().invoke(app, ["run", str(path), "--t-end", "0.01", "--out", str(tmp_path / "out"),
-                                 "--no-progress"])
-    assert r.exit_code == 2, r.output
-    assert "Traceback" not in r.output and "does not compile at" in r.output
+    from .clitools import cli
+
+    r = cli(["run", str(path), "--t-end", "0.01", "--out", str(tmp_path / "out"), "--no-progress"])
+    assert r.code == 2, r.text
+    assert re.search(pattern, r.one_line_error())
     assert not (tmp_path / "out").exists()
 
 

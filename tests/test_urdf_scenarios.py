@@ -10,6 +10,8 @@ from typer.testing import CliRunner
 import cftlab as cft
 from cftlab.cli import app
 
+from .clitools import cli
+
 # one worker runs this module (pyproject: --dist loadgroup), so each arm's five-seed fixture runs once
 pytestmark = pytest.mark.xdist_group("urdf_scenarios")
 
@@ -122,36 +124,35 @@ def _check(path: str):
             "--set", f"formation.offsets={[[0.0, 0.0]] * 6}", "--set", "initial.q_center=[0.0, 0.0]",
             "--set", "disturbance.amplitude=[-0.1, -0.1]", "--set", "disturbance.omega=[1.0, 1.0]",
             "--set", "disturbance.phase=[0.0, 0.0]"]
-    return CliRunner().invoke(app, args, env={"COLUMNS": "200"})
+    return cli(args)
 
 
 def test_check_accepts_a_good_two_joint_urdf(tmp_path):
     r = _check(_arm(tmp_path, '<mass value="1.0"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>'))
-    assert r.exit_code == 0, r.output
-    assert "d = 2, joints j1, j2" in r.output.replace("\n", " ") or "d = 2" in r.output
+    assert r.code == 0, r.text
+    assert "d = 2, joints j1, j2" in r.text.replace("\n", " ") or "d = 2" in r.text
 
 
 @pytest.mark.parametrize("case", list(BAD_INERTIAL))
 def test_check_names_a_bad_inertia(tmp_path, case):
     inertial, msg = BAD_INERTIAL[case]
     r = _check(_arm(tmp_path, inertial))
-    assert r.exit_code == 2
-    line = r.output.strip()
-    assert "\n" not in line and "Traceback" not in r.output
+    assert r.code == 2
+    line = r.one_line_error()
     assert line.startswith("error: robots.true.urdf: link 'l2' ") and msg in line, line
 
 
 def test_check_names_a_missing_inertia(tmp_path):
     r = _check(_arm(tmp_path, None))
-    assert r.exit_code == 2
-    assert "robots.true.urdf: the body moved by joint 'j2' (link 'l2'" in r.output and "zero mass" in r.output
+    assert r.code == 2
+    assert "robots.true.urdf: the body moved by joint 'j2' (link 'l2'" in r.text and "zero mass" in r.text
 
 
 def test_check_names_a_joint_without_limits(tmp_path):
     r = _check(_arm(tmp_path, '<mass value="1.0"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>',
                     limit=False))
-    assert r.exit_code == 2
-    assert "robots.true.urdf: joint 'j2' (revolute) has no limits lower < upper" in r.output
+    assert r.code == 2
+    assert "robots.true.urdf: joint 'j2' (revolute) has no limits lower < upper" in r.text
 
 
 def test_check_reports_references_outside_the_joint_limits():
