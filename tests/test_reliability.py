@@ -419,6 +419,11 @@ DEDICATED: list[tuple[str, str, str]] = [
      f"{F}::test_huge_initial_angles_warn"),
     ("check of an events interval that loses Assumption 1 (questionable)", "the title no longer says 'valid': "
      "'Assumptions 1-2 lost on 1 events interval(s)'", f"{F}::test_check_title_when_assumptions_are_lost"),
+    ("animate / 3-D figures of a URDF whose mesh file is missing (questionable)", "drawn without it, with one "
+     "warning naming the first missing mesh", f"{F}::test_missing_meshes_are_said_not_silent"),
+    ("simulation.damping = 1e6 for rkc10 (questionable)", "accepted: a valid over-damped RKC whose stability interval "
+     "shrinks from 64.7 to 18; the stability check judges dt against it",
+     f"{F}::test_huge_rkc_damping_is_accepted_with_its_smaller_stability_limit"),
     ("rtol with a fixed-step integrator (questionable)", "accepted and unused (rtol/atol apply to the adaptive "
      "integrators only); the run equals the run without it", f"{F}::test_rtol_with_rk4_is_unused"),
     ("a --force run's summary.json replaced by a link to a user's file", "the link is replaced, the user's file "
@@ -552,9 +557,11 @@ def _table() -> str:
              "link.", "",
              "Questionable cases, decided: `initial.q` beyond two turns runs with a warning; `rtol >= 1` is refused, "
              "`rtol` with a fixed-step integrator is accepted and unused; the `check` title no longer says valid "
-             "when an events interval loses its assumptions; Ctrl-C and `sys.exit` in a leader give one line. Not "
-             "done here (see the issue): `damping = 1e6`, a `--stream` disk estimate, silent mesh fall-back in "
-             "`animate`, yourdfpy's log lines for a URDF that is not XML, URDF mimic joints of an actuated master.",
+             "when an events interval loses its assumptions; Ctrl-C and `sys.exit` in a leader give one line; "
+             "`damping = 1e6` is accepted (a valid over-damped RKC); missing meshes are drawn without, with a "
+             "warning; two sweeps into one directory: the second is refused. Not done here (files of other "
+             "owners): a `--stream` disk estimate, yourdfpy's log lines for a URDF that is not XML, URDF mimic "
+             "joints of an actuated master, the kernel cache.",
              "", f"{len(rows)} cases.", "", "| # | case | command | promised outcome | test |", "|---|---|---|---|---|"]
     for k, (desc, cmd, outcome, node) in enumerate(rows, 1):
         lines.append(f"| {k} | {_cell(desc)} | {('`' + _cell(cmd) + '`') if cmd else ''} | {_cell(outcome)} | "

@@ -453,3 +453,33 @@ def test_rtol_with_rk4_is_unused(tmp_path):
     ra, rb = cft.Result.load(a / "result.nc"), cft.Result.load(b / "result.nc")
     np.testing.assert_array_equal(ra.ds["q"].values, rb.ds["q"].values)
     assert file_checksum(a / "result.nc") != file_checksum(b / "result.nc")   # the scenario text differs
+
+
+def test_missing_meshes_are_said_not_silent(tmp_path):
+    """animate and the 3-D figures of a URDF whose mesh file is missing: drawn without it, with one warning."""
+    from cftlab.errors import CftlabWarning
+    from cftlab.scene3d import arm_meshes
+
+    from .test_urdf_scenarios import _arm
+
+    good = '<mass value="1.0"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>'
+    path = Path(_arm(tmp_path, good))
+    text = path.read_text().replace('<link name="l1">', '<link name="l1"><visual><geometry><mesh '
+                                    'filename="meshes/gone.stl"/></geometry></visual>')
+    path.write_text(text)
+    with pytest.warns(CftlabWarning, match=r"1 mesh file\(s\) it names are missing or not \.stl/\.obj/\.ply/\.off "
+                                           r"\(first: 'meshes/gone\.stl'\)"):
+        m = arm_meshes(str(path), ("j1", "j2"), ())
+    assert len(m.tris) >= 1   # the arm is still drawn (as segments)
+
+
+def test_huge_rkc_damping_is_accepted_with_its_smaller_stability_limit(tmp_path):
+    """Questionable, decided: RKC damping 1e6 is a valid (over-damped) method whose real stability interval shrinks
+    from 64.7 to 18 for rkc10; it is accepted, and the fixed step's stability check judges the step against it."""
+    from cftlab.engine.tableau import stability_limit
+
+    r = cli(["check", "paper", "--set", "simulation.damping=1000000.0"], cwd=tmp_path)
+    assert r.code == 0, r.text
+    assert stability_limit("rkc10", 1e6) == pytest.approx(18.0, rel=1e-6)
+    assert stability_limit("rkc10", None) == pytest.approx(64.738, rel=1e-4)
+    assert not any(tmp_path.iterdir())

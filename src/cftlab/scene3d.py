@@ -59,6 +59,7 @@ def arm_meshes(urdf: str, joints: tuple[str, ...] | None, locked: tuple[tuple[st
     u = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False, load_collision_meshes=False)
     links = {lk.name: lk for lk in u.robot.links}
     bodies, tris = [], []
+    unread: list[str] = []   # mesh files the URDF names that are missing or of a format not read here
     for name, body, T in tree.link_frames:
         lk = links[name]
         for geoms in (lk.collisions, lk.visuals):
@@ -73,6 +74,8 @@ def arm_meshes(urdf: str, joints: tuple[str, ...] | None, locked: tuple[tuple[st
                         mesh = trimesh.load(str(f), force="mesh")
                         if G.mesh.scale is not None:
                             mesh.apply_scale(G.mesh.scale)
+                    else:
+                        unread.append(G.mesh.filename)
                 elif G.box is not None:
                     mesh = trimesh.creation.box(G.box.size)
                 elif G.cylinder is not None:
@@ -105,6 +108,14 @@ def arm_meshes(urdf: str, joints: tuple[str, ...] | None, locked: tuple[tuple[st
             box.apply_translation(p / 2)
             bodies.append(int(tree.parent[k]))
             tris.append(np.asarray(box.vertices)[np.asarray(box.faces)])
+    if unread:   # said once (the meshes are cached): the picture is drawn without them, not silently
+        import warnings
+
+        from .errors import CftlabWarning
+
+        warnings.warn(f"{urdf}: {len(unread)} mesh file(s) it names are missing or not .stl/.obj/.ply/.off (first: "
+                      f"{unread[0]!r}); those links are drawn from their other geometry or as segments",
+                      CftlabWarning, stacklevel=2)
     reach = float(np.linalg.norm(tree.Xpos, axis=1).sum())
     return ArmMeshes(np.asarray(bodies, np.int64), tuple(tris), reach)
 
