@@ -406,6 +406,8 @@ DEDICATED: list[tuple[str, str, str]] = [
      f"{F}::test_write_failure_is_one_line_and_leaves_nothing[plain]"),
     ("full disk during a --stream run", "exit 2, one line; the partial file is readable or removed",
      f"{F}::test_write_failure_is_one_line_and_leaves_nothing[stream]"),
+    ("full disk during a sweep (any command)", "exit 2, one line 'cannot write ... is the disk full?'; no "
+     "temporary file left", f"{F}::test_write_failure_is_one_line_and_leaves_nothing[sweep]"),
     ("Ctrl-C (KeyboardInterrupt) during a run", "exit 130, one line 'interrupted; nothing was written'; the new "
      "directory removed", f"{F}::test_interrupt_and_sys_exit_in_a_leader[interrupt]"),
     ("a python leader calling sys.exit(7)", "exit 2, one line naming sys.exit(7); the new directory removed",

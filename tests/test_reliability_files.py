@@ -318,7 +318,7 @@ def _limit_file_size(limit: int):
     return apply
 
 
-@pytest.mark.parametrize("mode", ["plain", "stream"])
+@pytest.mark.parametrize("mode", ["plain", "stream", "sweep"])
 def test_write_failure_is_one_line_and_leaves_nothing(result, tmp_path, mode):
     """A file-size limit stands in for a full disk: writes fail with EFBIG as they would with ENOSPC (netCDF4
     reports either as an HDF error)."""
@@ -332,6 +332,13 @@ def test_write_failure_is_one_line_and_leaves_nothing(result, tmp_path, mode):
         line = r.one_line_error()
         assert line.startswith("error: cannot write") and "nothing was replaced" in line
         assert tree(run) == before   # the previous result as it was, no temporary file left
+    elif mode == "sweep":   # any command: a write error is one line, exit 2 (samples already written are kept)
+        new = tmp_path / "sw"
+        r = script(["sweep", "paper", *SWEEP, "--out", str(new)], preexec_fn=_limit_file_size(2000))
+        assert r.code == 2, r.err
+        line = r.one_line_error()
+        assert line.startswith("error: cannot write") and "is the disk full?" in line
+        assert not list(new.rglob(".tmp-*"))
     else:
         new = tmp_path / "new"
         r = script([*args, "--stream", "--out", str(new)], preexec_fn=_limit_file_size(size // 2))

@@ -1243,6 +1243,18 @@ def main(argv: list[str] | None = None, standalone_mode: bool = True) -> int:
             _console(stderr=True).print("[bold red]error:[/] interrupted", markup=True)
             rv = 130
         except Exception as exc:  # a bug: one line, not a traceback (CFTLAB_DEBUG=1 shows it)
+            import errno
+
+            write_error = ((isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT,
+                                                                       errno.EROFS))
+                           or (isinstance(exc, RuntimeError) and str(exc).startswith("NetCDF: HDF error")))
+            if write_error and os.environ.get("CFTLAB_DEBUG") != "1":   # a full disk in any command: one line
+                from rich.markup import escape
+
+                where = Path(getattr(exc, "filename", None) or ".")
+                _console(stderr=True).print(f"[bold red]error:[/] {escape(_write_error(where, exc))}", markup=True,
+                                            soft_wrap=True)
+                return _exit(2, standalone_mode)
             if not standalone_mode or os.environ.get("CFTLAB_DEBUG") == "1":
                 raise
             from rich.markup import escape
@@ -1255,7 +1267,10 @@ def main(argv: list[str] | None = None, standalone_mode: bool = True) -> int:
             rv = 1
     finally:
         gc.set_threshold(*threshold)
-    code = rv if isinstance(rv, int) else 0
+    return _exit(rv if isinstance(rv, int) else 0, standalone_mode)
+
+
+def _exit(code: int, standalone_mode: bool) -> int:
     if standalone_mode:
         sys.stdout.flush()
         sys.exit(code)
