@@ -150,15 +150,15 @@ def test_divergence_inside_a_chunk_of_robots_mode_is_found_at_its_step(tmp_path)
 @pytest.mark.parametrize("integrator", ["rk4", "rkc10"])
 def test_robots_mode_chunks_do_not_align_with_records(integrator):
     """Chunks of steps in robots mode (10-50 steps) against a record every 7 steps and a horizon that is not a
-    whole number of chunks: bit-identical to serial mode."""
-    sc = generate(8, 40, seed=2, t_end=0.0534, dt=2e-4).with_overrides(
+    whole number of chunks (371 = 7 x 53 steps: no divisor from 10 to 50): bit-identical to serial mode."""
+    sc = generate(8, 40, seed=2, t_end=0.0742, dt=2e-4).with_overrides(
         {"simulation.record_every": 7 * 2e-4, "simulation.integrator": integrator,
          "simulation.stability_check": False})
     res = cft.simulate(sc, seed=0, progress=False, mode="robots")
     ser = cft.simulate(sc, seed=0, progress=False, mode="serial")
     for k in ("q", "qd", "xhat", "tau", "s", "Khat_norm", "x0"):
         np.testing.assert_array_equal(res.ds[k].values, ser.ds[k].values)
-    assert res.ds.sizes["time"] == 39
+    assert res.ds.sizes["time"] == 54
 
 
 @pytest.mark.parametrize("which", ["generated", "paper-faults"])

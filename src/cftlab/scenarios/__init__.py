@@ -66,12 +66,24 @@ def generate_dict(n_clusters: int, robots_per_cluster: int, seed: int = 0, *, t_
     return {
         "name": f"generated-{K}x{n}-seed{seed}",
         "description": f"generated network: {K} clusters of {n} robots (seed {seed}), paper structure and gains",
-        "simulation": {"t_end": float(t_end), "dt": float(dt), "integrator": "rk4", "record_every": 0.01, "seed": 0},
+        "simulation": {"t_end": float(t_end), "dt": float(dt), "integrator": "rk4",
+                       "record_every": _record_every(float(t_end), float(dt)), "seed": 0},
         "graph": {"index_base": 1, "n_robots": N, "clusters": clusters, "edges": edges, "pinning": pinning},
         "leaders": leaders,
         "formation": {"offsets": offsets},
         "robots": {"model": "two_link", "g": 9.8, "true": true, "nominal": nominal},
     }
+
+
+def _record_every(t_end: float, dt: float, target: float = 0.01) -> float:
+    """0.01 s, or where that does not divide ``t_end`` the longest multiple of ``dt`` up to 0.01 s that does
+    (``simulation.record_every`` must divide ``t_end``: the last record is then at ``t_end``)."""
+    n = round(t_end / dt)
+    r = t_end / target
+    if abs(r - round(r)) <= 1e-9 * max(1.0, r) or abs(n * dt - t_end) > 1e-9 * t_end or n < 1:
+        return target
+    stride = max(k for k in range(1, max(1, int(target / dt + 1e-9)) + 1) if n % k == 0)
+    return float(f"{stride * dt:.12g}")
 
 
 def generate(n_clusters: int, robots_per_cluster: int, seed: int = 0, **kwargs: Any):
