@@ -423,6 +423,8 @@ DEDICATED: list[tuple[str, str, str]] = [
      "'Assumptions 1-2 lost on 1 events interval(s)'", f"{F}::test_check_title_when_assumptions_are_lost"),
     ("animate / 3-D figures of a URDF whose mesh file is missing (questionable)", "drawn without it, with one "
      "warning naming the first missing mesh", f"{F}::test_missing_meshes_are_said_not_silent"),
+    ("a URDF that is not XML (questionable)", "exit 2, one line 'robots.true.urdf = ...: not a readable URDF'; "
+     "yourdfpy's log lines are not printed", f"{F}::test_urdf_that_is_not_xml_is_one_line"),
     ("simulation.damping = 1e6 for rkc10 (questionable)", "accepted: a valid over-damped RKC whose stability interval "
      "shrinks from 64.7 to 18; the stability check judges dt against it",
      f"{F}::test_huge_rkc_damping_is_accepted_with_its_smaller_stability_limit"),
@@ -561,9 +563,9 @@ def _table() -> str:
              "`rtol` with a fixed-step integrator is accepted and unused; the `check` title no longer says valid "
              "when an events interval loses its assumptions; Ctrl-C and `sys.exit` in a leader give one line; "
              "`damping = 1e6` is accepted (a valid over-damped RKC); missing meshes are drawn without, with a "
-             "warning; two sweeps into one directory: the second is refused. Not done here (files of other "
-             "owners): a `--stream` disk estimate, yourdfpy's log lines for a URDF that is not XML, URDF mimic "
-             "joints of an actuated master, the kernel cache.",
+             "warning; two sweeps into one directory: the second is refused. A URDF that is not XML: one line "
+             "(yourdfpy's log lines are not printed). Not done here (files of other owners): a `--stream` disk "
+             "estimate, URDF mimic joints of an actuated master, the kernel cache.",
              "", f"{len(rows)} cases.", "", "| # | case | command | promised outcome | test |", "|---|---|---|---|---|"]
     for k, (desc, cmd, outcome, node) in enumerate(rows, 1):
         lines.append(f"| {k} | {_cell(desc)} | {('`' + _cell(cmd) + '`') if cmd else ''} | {_cell(outcome)} | "

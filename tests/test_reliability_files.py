@@ -490,3 +490,14 @@ def test_huge_rkc_damping_is_accepted_with_its_smaller_stability_limit(tmp_path)
     assert stability_limit("rkc10", 1e6) == pytest.approx(18.0, rel=1e-6)
     assert stability_limit("rkc10", None) == pytest.approx(64.738, rel=1e-4)
     assert not any(tmp_path.iterdir())
+
+
+def test_urdf_that_is_not_xml_is_one_line(tmp_path):
+    """Questionable, decided: yourdfpy's own log lines are not printed by the command line; cftlab's line names the
+    key and the file."""
+    bad = tmp_path / "bad.urdf"
+    bad.write_text("not xml at all")
+    r = cli(["check", "panda", "--set", f'robots.true.urdf="{bad}"'], cwd=tmp_path)
+    assert r.code == 2
+    assert r.one_line_error().startswith(f"error: robots.true.urdf = '{bad}': not a readable URDF")
+    assert r.err.count("\n") == 1 and "Using different parsing approach" not in r.err

@@ -1227,7 +1227,11 @@ def main(argv: list[str] | None = None, standalone_mode: bool = True) -> int:
     except ImportError:  # pragma: no cover - older Typer on Click
         from click.exceptions import Abort, ClickException
 
+    import logging
+
     warnings.showwarning = _one_line_warning
+    # yourdfpy logs its parser's errors (a URDF that is not XML) before cftlab turns them into its one line
+    logging.getLogger("yourdfpy").setLevel(logging.CRITICAL)
     args = list(sys.argv[1:] if argv is None else argv)
     if standalone_mode:   # not in a test process, where other tests use Dask
         _hide_dask(["cftlab", *args])
