@@ -284,6 +284,10 @@ CASES += [
      "--out's directory = '{file}': cannot write there (it exists and is not a directory)"),
     ("figures baseline missing", ["figures", "{result}", "--baseline", "nothing.nc", "--out", "{out}"], 2,
      "result file 'nothing.nc' does not exist"),
+    ("streamed records beyond the free disk", ["run", "paper", "--stream", S, "simulation.dt=1e-9", S,
+                                               "simulation.record_every=1e-9", S, "simulation.t_end=1.0", "--out",
+                                               "{out}"], 2,
+     "--stream: the streamed result needs at least"),
     ("unknown command", ["simulate", "paper"], 2, "No such command 'simulate'"),
     ("unknown option", ["run", "paper", "--frobnicate"], 2, "No such option: --frobnicate"),
     ("option value not a number", ["run", "paper", "--seed", "abc"], 2, "Invalid value for '--seed'"),
@@ -564,8 +568,10 @@ def _table() -> str:
              "when an events interval loses its assumptions; Ctrl-C and `sys.exit` in a leader give one line; "
              "`damping = 1e6` is accepted (a valid over-damped RKC); missing meshes are drawn without, with a "
              "warning; two sweeps into one directory: the second is refused. A URDF that is not XML: one line "
-             "(yourdfpy's log lines are not printed). Not done here (files of other owners): a `--stream` disk "
-             "estimate, URDF mimic joints of an actuated master, the kernel cache.",
+             "(yourdfpy's log lines are not printed). A `--stream` run whose recorded "
+             "signals alone exceed the free disk is refused up front (a lower bound: the recorded state is not "
+             "counted). Not done here (files of other owners): URDF mimic joints of an actuated master, the kernel "
+             "cache.",
              "", f"{len(rows)} cases.", "", "| # | case | command | promised outcome | test |", "|---|---|---|---|---|"]
     for k, (desc, cmd, outcome, node) in enumerate(rows, 1):
         lines.append(f"| {k} | {_cell(desc)} | {('`' + _cell(cmd) + '`') if cmd else ''} | {_cell(outcome)} | "

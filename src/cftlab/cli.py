@@ -367,6 +367,7 @@ def run(scenario: ScenarioArg = "paper",
         partial = out_dir / "result.partial.nc"
         if stream:
             _no_symlink(partial, "--stream file")
+            _check_stream_size(sc, out_dir)
         res = simulate(sc, sc.simulation.seed, progress=progress, stream_to=partial if stream else None)
     except CftlabError as exc:
         failed(str(exc), 3 if isinstance(exc, SimulationDiverged) else 2)
@@ -459,6 +460,27 @@ def _publish_dir(out: Path, render: Any) -> None:
 def _check_seed(seed: int | None, opt: str = "--seed") -> None:
     if seed is not None and not 0 <= seed < 2**63:
         _fail(f"{opt} = {seed}: expected an integer 0 <= seed < 2**63 (the rule of simulation.seed)")
+
+
+def _check_stream_size(sc: Any, out: Path) -> None:
+    """A streamed run is refused up front when even its recorded signals alone (a lower bound of the file: the
+    recorded state comes on top) would not fit on the disk of ``out``; beyond 1 GiB the estimate is said."""
+    import shutil
+
+    from .engine.assemble import SIGNALS
+    from .errors import ConfigError
+
+    s = sc.simulation
+    n_records = round(s.t_end / s.record_every) + 1
+    need = n_records * sc.graph.n_robots * len(SIGNALS) * sc.dof * 4
+    free = shutil.disk_usage(out).free
+    if need > free:
+        raise ConfigError(f"--stream: the streamed result needs at least {need / 2**30:,.1f} GiB ({n_records:,} "
+                          f"recorded times x {sc.graph.n_robots:,} robots), more than the {free / 2**30:,.1f} GiB "
+                          f"free under {str(out)!r}; record less often (simulation.record_every)")
+    if need > 2**30:
+        _console(stderr=True).print(f"streaming at least {need / 2**30:,.1f} GiB to {out / 'result.partial.nc'} "
+                                    f"({free / 2**30:,.1f} GiB free)")
 
 
 def _warn_questionable(sc: Any) -> None:
