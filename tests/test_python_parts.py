@@ -51,7 +51,7 @@ def test_python_code_needs_an_opt_in():
             "import sys\n"
             "print('imported' if 'tests.leader_fn' in sys.modules else 'not imported')\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert "refused: leaders.0.target = 'tests.leader_fn': the scenario asks to import and run" in out
+    assert "refused: leaders.0.target = 'tests.leader_fn:circle0': the scenario asks to import and run" in out
     assert "not imported" in out
     with pytest.raises(ScenarioError, match=r"^plugins\.0 = 'no_such_module_abc': the scenario asks to import"):
         cft.load_scenario("paper", ['plugins=["no_such_module_abc"]'])

@@ -69,9 +69,12 @@ def test_streamed_divergence_keeps_the_complete_run_and_says_where_it_stopped(tm
 
 
 def test_streamed_run_is_renamed_when_complete(tmp_path):
+    from .clitools import cli
+
     out = tmp_path / "o"
-    r = runner.invoke(app, ["run", "paper", "--out", str(out), "--stream", *SHORT])
-    assert r.exit_code == 0, r.output
+    r = cli(["run", "paper", "--out", str(out), "--stream", *SHORT])
+    assert r.code == 0, r.text
+    assert "warning" not in r.err   # the file is read back before it is sealed: no warning about that
     assert sorted(p.name for p in out.iterdir()) == [".cftlab-outputs.json", "result.nc", "summary.json"]
     assert cft.Result.load(out / "result.nc").attrs["status"] == "complete"
     assert cft.results.verify_file(out / "result.nc")   # the streamed file is sealed with its checksum too

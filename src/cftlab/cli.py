@@ -329,7 +329,7 @@ def run(scenario: ScenarioArg = "paper",
     files as they were), 3 the simulation diverged (nothing written, or a streamed run's DIR/result.partial.nc
     with status = diverged), 130 interrupted (nothing written). ``--force`` replaces only the files a previous
     cftlab run listed in DIR/.cftlab-outputs.json, and only once this run has succeeded."""
-    from .errors import CftlabError, SimulationDiverged
+    from .errors import CftlabError, CftlabWarning, SimulationDiverged
 
     t_start = time.perf_counter()
     out_dir: Path | None = None
@@ -368,7 +368,12 @@ def run(scenario: ScenarioArg = "paper",
         if stream:
             _no_symlink(partial, "--stream file")
             _check_stream_size(sc, out_dir)
-        res = simulate(sc, sc.simulation.seed, progress=progress, stream_to=partial if stream else None)
+        import warnings
+
+        with warnings.catch_warnings():
+            # the streamed file is read back before it is sealed (below, once complete): no warning about that
+            warnings.filterwarnings("ignore", message=r".*has no checksum attribute", category=CftlabWarning)
+            res = simulate(sc, sc.simulation.seed, progress=progress, stream_to=partial if stream else None)
     except CftlabError as exc:
         failed(str(exc), 3 if isinstance(exc, SimulationDiverged) else 2)
     except KeyboardInterrupt:
