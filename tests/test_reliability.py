@@ -436,7 +436,9 @@ DEDICATED: list[tuple[str, str, str]] = [
      "integrators only); the run equals the run without it", f"{F}::test_rtol_with_rk4_is_unused"),
     ("a --force run's summary.json replaced by a link to a user's file", "the link is replaced, the user's file "
      "untouched", f"{F}::test_force_deletes_only_files_cftlab_listed"),
-    ("streamed result", "sealed with its checksum once complete",
+    ("streamed run that diverges", "its partial file (status diverged) is sealed with its checksum too",
+     f"{R}::test_streamed_divergence_keeps_the_complete_run_and_says_where_it_stopped"),
+    ("streamed result", "sealed with its checksum once complete; no checksum warning while it is read back",
      f"{R}::test_streamed_run_is_renamed_when_complete"),
     ("figures of a result without tau", "exit 2 'variable 'tau' is missing' (edited file: first its checksum)",
      f"{B}::test_result_file_problems_are_one_line"),

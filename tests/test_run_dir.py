@@ -64,6 +64,7 @@ def test_streamed_divergence_keeps_the_complete_run_and_says_where_it_stopped(tm
         assert ds.attrs["status"] == "diverged"
         assert ds.attrs["last_time"] < 1.0 and float(ds["time"].values[-1]) == pytest.approx(ds.attrs["last_time"])
         assert np.all(np.any(ds["q"].values != 0, axis=(1, 2)))  # no zero-filled rows after the divergence
+    assert cft.results.verify_file(out / "result.partial.nc")   # the partial record is sealed too
     s = runner.invoke(app, ["summary", str(out / "result.partial.nc")])
     assert s.exit_code == 4 and "status: diverged" in s.output
 

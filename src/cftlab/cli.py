@@ -341,6 +341,12 @@ def run(scenario: ScenarioArg = "paper",
             from .sweep import _readable
 
             if _readable(partial):
+                from .results import seal_file
+
+                try:   # the partial record is final (status and last_time inside): sealed like a complete one
+                    seal_file(partial)
+                except (OSError, RuntimeError):
+                    pass
                 _console(stderr=True).print(f"partial result (status and last_time inside): {partial}")
             else:   # a write that failed half-way: the file cannot be read, so it is not left behind
                 partial.unlink(missing_ok=True)
