@@ -358,6 +358,10 @@ DEDICATED: list[tuple[str, str, str]] = [
      f"{F}::test_plugin_cannot_replace_a_packaged_kind[leader]"),
     ("run --force --figures with figures/ a symbolic link", "exit 2 before simulating; the link's target is untouched",
      f"{F}::test_symlinked_figures_is_never_followed"),
+    ("compare.png a symbolic link to a user's file", "the link is replaced, the user's file untouched (compare, "
+     "studies: every output renamed into place)", f"{F}::test_study_and_sweep_outputs_never_follow_links"),
+    ("a sweep whose samples/ is a symbolic link", "exit 2 before anything is written",
+     f"{F}::test_study_and_sweep_outputs_never_follow_links"),
     ("figures with the default figures/ a symbolic link", "exit 2; nothing written through the link",
      f"{F}::test_symlinked_figures_is_never_followed"),
     ("run --force: a file of the user's in the run directory and in figures/", "kept; only the files listed in "

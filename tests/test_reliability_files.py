@@ -501,3 +501,25 @@ def test_urdf_that_is_not_xml_is_one_line(tmp_path):
     assert r.code == 2
     assert r.one_line_error().startswith(f"error: robots.true.urdf = '{bad}': not a readable URDF")
     assert r.err.count("\n") == 1 and "Using different parsing approach" not in r.err
+
+
+def test_study_and_sweep_outputs_never_follow_links(tmp_path):
+    """compare's (and the studies') files replace a symbolic link standing at their name instead of writing through
+    it; a sweep whose samples/ is a link is refused."""
+    user = tmp_path / "user.png"
+    user.write_bytes(b"the user's picture")
+    out = tmp_path / "cmp"
+    out.mkdir()
+    (out / "compare.png").symlink_to(user)
+    r = cli(["compare", "paper", "--controllers", "hfna", "--seeds", "0", "--set", "simulation.t_end=0.05", "--out",
+             str(out), "--no-progress"])
+    assert r.code == 0, r.text
+    assert user.read_bytes() == b"the user's picture" and not (out / "compare.png").is_symlink()
+    assert (out / "compare.png").read_bytes()[:4] == b"\x89PNG" and not list(out.glob(".tmp-*"))
+    sw = tmp_path / "sw"
+    sw.mkdir()
+    (tmp_path / "elsewhere").mkdir()
+    (sw / "samples").symlink_to(tmp_path / "elsewhere")
+    r = cli(["sweep", "paper", *SWEEP, "--out", str(sw)])
+    assert r.code == 2 and "samples/ is a symbolic link" in r.one_line_error()
+    assert not any((tmp_path / "elsewhere").iterdir()) and sorted(p.name for p in sw.iterdir()) == ["samples"]

@@ -988,7 +988,7 @@ def study_fixed_time(scenario: ScenarioArg = "paper",
                               atol=rtol / 100)
     except CftlabError as exc:
         _fail(str(exc))
-    write_study(st, out)
+    _publish_dir(out, lambda d: write_study(st, d))
     how = f"{st['integrator']}, rtol {st['rtol']:g}" if st["rtol"] else f"{st['integrator']}, dt {st['dt']:g} s"
     t = Table(title=f"fixed-time study of {sc.name} ({samples} samples per point, t_end = "
                     f"{sc.simulation.t_end:g} s, {how})", header_style="bold")

@@ -206,8 +206,8 @@ def write_study(res: dict[str, Any], out: Path, stem: str, plot: Callable[[dict[
     _atomic_write(out / f"{stem}.csv", write_csv)
     _atomic_write(out / f"{stem}.json", lambda p: p.write_text(json.dumps(res, indent=1) + "\n"))
     fig = plot(res)
-    fig.savefig(out / f"{stem}.png", dpi=130)
-    fig.savefig(out / f"{stem}.pdf")
+    _atomic_write(out / f"{stem}.png", lambda p: fig.savefig(p, dpi=130, format="png"))
+    _atomic_write(out / f"{stem}.pdf", lambda p: fig.savefig(p, format="pdf"))
 
 
 def _sample_path(out: Path, idx: int, failed: bool = False, metrics: bool = False) -> Path:
@@ -301,6 +301,9 @@ def run_sweep(scenario: Any, samples: int, seed: int, out: str | os.PathLike[str
         except (OSError, TimeoutError, ValueError) as exc:
             raise ConfigError(f"--scheduler = {scheduler!r}: cannot connect ({type(exc).__name__}: "
                               f"{str(exc).splitlines()[0] if str(exc) else 'no answer'})") from None
+    if (out / "samples").is_symlink():
+        raise ConfigError(f"--out = {str(out)!r}: samples/ is a symbolic link; cftlab does not write through links it "
+                          "did not make")
     (out / "samples").mkdir(parents=True, exist_ok=True)
     lock_fd = _lock(out)
     try:
