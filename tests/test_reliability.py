@@ -397,11 +397,13 @@ DEDICATED: list[tuple[str, str, str]] = [
     ("sweep.json truncated (resume)", "exit 2 'is not valid JSON ... damaged or partial'; no sample computed",
      f"{M}[truncated]"),
     ("sweep.json not an object (rerun)", "exit 2 naming the format", f"{M}[list]"),
-    ("sweep.json with samples = 'x' (rerun)", "exit 2 naming samples", f"{M}[samples]"),
+    ("sweep.json with samples = 'x', checksum valid (rerun)", "exit 2 naming samples", f"{M}[samples]"),
     ("sweep.json with a grid of the wrong shape (rerun)", "exit 2 naming the grid item",
      f"{M}[grid]"),
     ("sweep.json with scenario_toml not TOML (rerun)", "exit 2 naming scenario_toml",
      f"{M}[toml]"),
+    ("sweep.json edited after writing (rerun)", "exit 2 'the content does not match the checksum cftlab stored'",
+     f"{M}[edited]"),
     ("sweep.json empty (resume)", "exit 2 'is not valid JSON'", f"{M}[empty]"),
     ("sweep.json of another sweep (resume)", "exit 2 'holds a different sweep'",
      f"{M}[other]"),
@@ -566,7 +568,8 @@ def _table() -> str:
              "names, whatever `--allow-python` or `CFTLAB_ALLOW_PYTHON` say; re-simulating from data needs the "
              "opt-in and names the modules first. A python leader's target needs the opt-in even if its module is "
              "already imported. Result files carry `checksum` (sha256 over every variable and attribute), verified "
-             "by `summary`, `figures`, `animate` and every load. `--force` replaces only files listed in the run "
+             "by `summary`, `figures`, `animate` and every load; `sweep.json` carries one of its content, "
+             "verified by `rerun` and a resumed sweep. `--force` replaces only files listed in the run "
              "directory's `.cftlab-outputs.json`, only after the new run succeeded, and never follows a symbolic "
              "link.", "",
              "Questionable cases, decided: `initial.q` beyond two turns runs with a warning; `rtol >= 1` is refused, "

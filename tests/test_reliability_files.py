@@ -19,6 +19,7 @@ import xarray as xr
 
 import cftlab as cft
 from cftlab.results import file_checksum, seal_file, verify_file
+from cftlab.sweep import seal_manifest
 
 from .clitools import cli, make_probe, script, tree
 
@@ -70,7 +71,7 @@ def test_rerun_of_a_sweep_naming_python_code_needs_the_opt_in(sweep, tmp_path, m
     man = json.loads((sweep / "sweep.json").read_text())
     man["scenario_toml"] = man["scenario_toml"].replace("plugins = []", 'plugins = ["cftlab_probe_mod"]')
     assert "cftlab_probe_mod" in man["scenario_toml"]
-    (sweep / "sweep.json").write_text(json.dumps(man))
+    (sweep / "sweep.json").write_text(json.dumps(seal_manifest(man)))   # crafted with a valid checksum
     r = cli(["rerun", str(sweep), "0"])
     assert r.code == 2
     line = r.one_line_error()
@@ -258,16 +259,22 @@ def test_truncated_result_is_one_line(result, tmp_path):
 
 
 # ------------------------------------------------------------------------------------------ sweep manifests
+def _sealed(text: str, **changes) -> str:
+    """The manifest edited and sealed again (a crafted file with a valid checksum: the type rules must hold)."""
+    return json.dumps(seal_manifest({**json.loads(text), **changes}))
+
+
 @pytest.mark.parametrize(("case", "edit", "command", "message"), [
     ("truncated", lambda t: t[: len(t) // 2], "resume", "is not valid JSON"),
     ("empty", lambda t: "", "resume", "is not valid JSON"),
     ("list", lambda t: "[1, 2]", "rerun", "format = None, expected 'cftlab-sweep/1' (not a cftlab sweep)"),
-    ("samples", lambda t: json.dumps({**json.loads(t), "samples": "x"}), "rerun", "samples = 'x': expected a int"),
-    ("grid", lambda t: json.dumps({**json.loads(t), "grid": [["a"]]}), "rerun", "grid item \"['a']\": expected [key, "),
-    ("toml", lambda t: json.dumps({**json.loads(t), "scenario_toml": "= ="}), "rerun",
-     "scenario_toml is not valid TOML"),
+    ("samples", lambda t: _sealed(t, samples="x"), "rerun", "samples = 'x': expected a int"),
+    ("grid", lambda t: _sealed(t, grid=[["a"]]), "rerun", "grid item \"['a']\": expected [key, "),
+    ("toml", lambda t: _sealed(t, scenario_toml="= ="), "rerun", "scenario_toml is not valid TOML"),
+    ("edited", lambda t: json.dumps({**json.loads(t), "seed": 5}), "rerun",
+     "the content does not match the checksum cftlab stored when it wrote the manifest"),
     ("other", lambda t: t, "resume-other", "holds a different sweep ('samples' differs)"),
-], ids=["truncated", "empty", "list", "samples", "grid", "toml", "other"])
+], ids=["truncated", "empty", "list", "samples", "grid", "toml", "edited", "other"])
 def test_damaged_sweep_manifest_is_one_line(sweep, case, edit, command, message):
     man = sweep / "sweep.json"
     man.write_text(edit(man.read_text()))

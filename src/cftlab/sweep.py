@@ -38,7 +38,8 @@ import numpy as np
 
 from .errors import ConfigError
 
-__all__ = ["SweepPlan", "check_scheduler", "parse_grid", "read_manifest", "rerun", "run_sweep", "sample_seeds"]
+__all__ = ["SweepPlan", "check_scheduler", "manifest_checksum", "parse_grid", "read_manifest", "rerun", "run_sweep",
+           "sample_seeds", "seal_manifest"]
 
 MANIFEST = "cftlab-sweep/1"
 
@@ -341,7 +342,7 @@ def _run_locked(out: Path, plan: SweepPlan, client: Any, workers: int, progress:
         except (ValueError, OSError):
             f.unlink(missing_ok=True)
     if not man_path.exists():
-        _atomic_write(man_path, lambda p: p.write_text(json.dumps(man, indent=1)))
+        _atomic_write(man_path, lambda p: p.write_text(json.dumps(seal_manifest(man), indent=1)))
     points = plan.points
     todo = [(p, ix) for p, ix in plan.chunks() if not all(_done(out, i) for i in ix)]
     if max_chunks is not None:
@@ -503,6 +504,19 @@ def check_scheduler(address: str) -> None:
                           f"scheme one of {', '.join(SCHEMES)} (e.g. tcp://127.0.0.1:8786)")
 
 
+def manifest_checksum(man: dict[str, Any]) -> str:
+    """``"sha256:<hex>"`` of a manifest's content (every key but ``checksum``, as canonical JSON)."""
+    import hashlib
+
+    body = {k: v for k, v in man.items() if k != "checksum"}
+    return "sha256:" + hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+def seal_manifest(man: dict[str, Any]) -> dict[str, Any]:
+    """The manifest with its ``checksum`` (verified by :func:`read_manifest`)."""
+    return {**{k: v for k, v in man.items() if k != "checksum"}, "checksum": manifest_checksum(man)}
+
+
 def read_manifest(out: str | os.PathLike[str]) -> dict[str, Any]:
     """``out/sweep.json``, checked: a missing, truncated or hand-edited manifest raises a one-line ConfigError."""
     path = Path(out) / "sweep.json"
@@ -519,6 +533,9 @@ def read_manifest(out: str | os.PathLike[str]) -> dict[str, Any]:
     if not isinstance(man, dict) or man.get("format") != MANIFEST:
         fmt = man.get("format") if isinstance(man, dict) else None
         raise ConfigError(f"{where}: format = {fmt!r}, expected {MANIFEST!r} (not a cftlab sweep)")
+    if "checksum" in man and man["checksum"] != manifest_checksum(man):   # manifests before checksums have none
+        raise ConfigError(f"{where}: checksum = {str(man['checksum'])[:20]!r}...: the content does not match the "
+                          "checksum cftlab stored when it wrote the manifest (damaged, or edited afterwards)")
     rules = {"scenario_toml": str, "samples": int, "seed": int, "grid": list, "batch": int}
     for key, typ in rules.items():
         v = man.get(key)
