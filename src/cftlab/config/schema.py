@@ -37,7 +37,7 @@ class SimulationCfg(Config):
     seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
     backend: str = "auto"
     record_khat: bool = False
-    rtol: PosFloat = 1e-6
+    rtol: Annotated[float, Field(gt=0, lt=1, allow_inf_nan=False)] = 1e-6   # relative: 1 or more means none
     atol: PosFloat | dict[str, PosFloat] = 1e-8
     max_step: PosFloat | None = None
     min_step: PosFloat = 1e-12
@@ -216,7 +216,7 @@ class ScenarioBase(Config):
     events: list[event_config] = Field(default_factory=list)   # type: ignore[valid-type]
 
     _source: str = PrivateAttr(default="<memory>")
-    _allow_python: bool = PrivateAttr(default=False)
+    _allow_python: bool | None = PrivateAttr(default=False)
 
     @property
     def dof(self) -> int:
@@ -295,6 +295,11 @@ class ScenarioBase(Config):
         if s.record_every > s.t_end * (1 + 1e-9):
             return [("simulation.record_every", f"= {s.record_every}: expected <= t_end = {s.t_end} (otherwise only "
                      "t = 0 is recorded)")]
+        ratio = s.t_end / s.record_every
+        if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
+            return [("simulation.record_every", f"= {s.record_every}: expected a divisor of simulation.t_end = "
+                     f"{s.t_end} (t_end / record_every = {ratio:.6g} is not a whole number, so the last record "
+                     "would not be at t_end and the final metrics would describe an earlier time)")]
         return []
 
 
@@ -330,7 +335,7 @@ def _scenario_methods() -> None:
     from .build import build_system, sample_initial, topology
     from .loader import apply_overrides, from_dict
 
-    def from_dict_(cls: type, data: dict[str, Any], source: str = "<memory>", allow_python: bool = False
+    def from_dict_(cls: type, data: dict[str, Any], source: str = "<memory>", allow_python: bool | None = False
                    ) -> ScenarioBase:
         """Validate a raw mapping; raises :class:`~cftlab.errors.ScenarioError` naming the first problem."""
         return from_dict(data, source, allow_python)
