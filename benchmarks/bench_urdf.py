@@ -8,7 +8,8 @@ the minimum and the median (rates and ratios from the minimum), with the machine
    (CRBA + RNEA for URDF arms; the closed forms for the two-link arm), against Pinocchio's ``crba`` +
    ``nonLinearEffects`` called from Python on the same states. Pinocchio's time includes its Python binding
    overhead per call (two calls per evaluation); ``pin_loop_overhead`` measures it with ``pin.neutral``.
-2. ``closed loop``: the packaged ``panda`` scenario widened to 10 arms (2 clusters of 5), RK4 at h = 1e-4,
+2. ``closed loop``: the packaged ``panda`` scenario widened to 10 arms (2 clusters of 5), each scenario's own
+   integrator (rkc8 for ``panda``, rkc6 for ``ur5``, rkc10 for ``paper``: printed per row) at h = 1e-4,
    ``System.run`` over 2000 steps after a warm-up; the same for ``ur5`` (6 arms) and ``paper`` (10 two-link arms).
 
     python benchmarks/bench_urdf.py            # about a minute once the kernels are compiled
@@ -144,7 +145,8 @@ def _closed_loop(name: str, n_per_cluster: int | None, steps: int, repeat: int) 
     model.run(x0.copy(), 0, 20, dt, 20, True, "serial")   # compile / load
     walls = _times(lambda: model.run(x0.copy(), 0, steps, dt, steps, True, "serial"), repeat)
     N = model.n_robots
-    return {"scenario": name, "N": N, "d": model.dof, "steps": steps, "min_s": min(walls),
+    return {"scenario": name, "integrator": model.tableau.name, "N": N, "d": model.dof, "steps": steps,
+            "min_s": min(walls),
             "median_s": statistics.median(walls), "robot_steps_per_s": steps * N / min(walls)}
 
 
@@ -199,10 +201,12 @@ def main() -> None:
         print(line)
     print("  ratio = cftlab / Pinocchio (target <= 5); Pinocchio is called from Python, two calls per evaluation, "
           "and 'pin call cost' is two pin.neutral calls")
-    print("\nclosed loop, RK4 h = 1e-4, System.run (s)")
-    print(f"{'scenario':10} {'N':>3} {'d':>2} {'steps':>6} {'min':>8} {'median':>8} {'robot-steps/s':>14}")
+    print("\nclosed loop, h = 1e-4, each scenario's own integrator, System.run (s)")
+    print(f"{'scenario':10} {'integrator':>10} {'N':>3} {'d':>2} {'steps':>6} {'min':>8} {'median':>8} "
+          f"{'robot-steps/s':>14}")
     for r in loops:
-        print(f"{r['scenario']:10} {r['N']:>3} {r['d']:>2} {r['steps']:>6} {r['min_s']:8.3f} {r['median_s']:8.3f} "
+        print(f"{r['scenario']:10} {r['integrator']:>10} {r['N']:>3} {r['d']:>2} {r['steps']:>6} {r['min_s']:8.3f} "
+              f"{r['median_s']:8.3f} "
               f"{r['robot_steps_per_s'] / 1e6:11.3f} M")
     pr = loops[0]["robot_steps_per_s"] / loops[2]["robot_steps_per_s"]
     print(f"  10 Pandas vs 10 two-link arms: {1 / pr:.1f}x the cost per robot-step")
