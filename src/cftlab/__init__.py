@@ -40,6 +40,11 @@ _SUBMODULES = {"bounds", "metrics", "graph", "errors", "results", "simulation", 
 __all__ = [*sorted(_LAZY), *sorted(_SUBMODULES), *sorted(_ALIASES), "__version__"]
 
 
+def __dir__() -> list[str]:
+    """The public API (the lazily imported names too), for ``dir(cftlab)`` and tab completion."""
+    return sorted({*__all__, *(n for n in globals() if n.startswith("__"))})
+
+
 def __getattr__(name: str) -> Any:
     if name in _LAZY:
         mod, attr = _LAZY[name]

@@ -112,21 +112,48 @@ class _Records:
         return self.t[sl], self.rec[sl], self.sig[sl], self.lead[sl]
 
 
-class _Progress:
-    """A rich progress bar that appears only once a run has lasted more than ``delay`` seconds."""
+def _in_notebook() -> bool:
+    """True inside a Jupyter kernel (its stderr is not a terminal, but a person is watching)."""
+    return "ipykernel" in sys.modules
 
-    def __init__(self, t_end: float, label: str, enabled: bool, delay: float = 1.0) -> None:
-        self.t_end, self.label, self.enabled, self.delay = t_end, label, enabled, delay
+
+class _Progress:
+    """Progress of one run, shown once it has lasted more than ``delay`` seconds.
+
+    On a terminal it is a rich bar. Elsewhere (a notebook, a log file, a pipe) it prints a plain line to stderr
+    every ``every`` seconds of wall time, and one when the run ends, for example
+    ``paper: t = 6.00 / 15.00 s (40 %), 2.1 s elapsed, about 3.2 s left``."""
+
+    def __init__(self, t_end: float, label: str, enabled: bool, delay: float = 1.0, every: float = 5.0,
+                 terminal: bool | None = None) -> None:
+        self.t_end, self.label, self.enabled, self.delay, self.every = t_end, label, enabled, delay, every
+        self.terminal = sys.stderr.isatty() if terminal is None else terminal
         self.start = _time.perf_counter()
         self.bar = None
         self.task = None
+        self.last_line: float | None = None
+        self.t = 0.0
+
+    def line(self, t: float) -> str:
+        """The plain progress line at simulated time ``t``."""
+        el = _time.perf_counter() - self.start
+        frac = t / self.t_end if self.t_end > 0 else 1.0
+        left = f", about {el * (1 - frac) / frac:.1f} s left" if 0 < frac < 1 else ""
+        return f"{self.label}: t = {t:.2f} / {self.t_end:.2f} s ({100 * frac:.0f} %), {el:.1f} s elapsed{left}"
 
     def __call__(self, t: float) -> None:
         if not self.enabled:
             return
+        self.t = t
+        now = _time.perf_counter()
+        if now - self.start < self.delay:
+            return
+        if not self.terminal:
+            if self.last_line is None or now - self.last_line >= self.every:
+                print(self.line(t), file=sys.stderr, flush=True)
+                self.last_line = now
+            return
         if self.bar is None:
-            if _time.perf_counter() - self.start < self.delay:
-                return
             from rich.console import Console
             from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
@@ -141,6 +168,22 @@ class _Progress:
     def close(self) -> None:
         if self.bar is not None:
             self.bar.stop()
+        elif self.last_line is not None and self.t > 0:
+            print(self.line(self.t), file=sys.stderr, flush=True)
+
+
+class _Pacer:
+    """Steps per kernel call while progress is shown, so that it advances on a large network: a call lasts about
+    ``target`` seconds (measured on the calls before; the first is sized at ``first_robot_steps``). Records, the
+    stability check and streaming are unchanged: the kernel is bit-identical however a span is cut."""
+
+    def __init__(self, robot_steps_per_step: int, target: float = 0.5, first_robot_steps: float = 2e5) -> None:
+        self.target = target
+        self.steps = max(1, int(first_robot_steps / max(1, robot_steps_per_step)))
+
+    def done(self, steps: int, wall: float) -> None:
+        if wall > 0:
+            self.steps = max(1, int(steps * self.target / wall))
 
 
 class StepBar:
@@ -191,8 +234,10 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
     dt, t_end, integrator, record_every, backend : optional
         Override the scenario's ``simulation`` table (the override is part of the stored scenario).
     progress : bool or callable, optional
-        Show a progress bar on runs longer than a second (default: when stderr is a terminal); a
-        callable is called as ``progress(t)`` after every chunk instead.
+        Show progress on runs longer than a second: a bar on a terminal, a plain line every 5 s elsewhere (a
+        notebook, a log). Default: when stderr is a terminal or in a Jupyter kernel. A callable is called as
+        ``progress(t)`` after every kernel call instead. While progress is shown, a long span of steps is cut into
+        kernel calls of about 0.5 s, so that it advances on a large network (the result is the same).
     initial : callable, optional
         ``initial(seed) -> (q0, qd0)`` or ``(q0, qd0, xi0)`` replacing the scenario's uniform draw
         (``xi0`` of shape (N, 3, d): initial observer estimates, default 0).
@@ -251,7 +296,8 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
         bar: Any = progress
     else:
         bar = _Progress(s.t_end, f"{sc.name} x{len(seeds)}" if len(seeds) > 1 else sc.name,
-                        sys.stderr.isatty() if progress is None else progress)
+                        (sys.stderr.isatty() or _in_notebook()) if progress is None else bool(progress))
+    pacer = _Pacer(lay.n_robots * len(seeds)) if callable(progress) or bar.enabled else None
     writer = _StreamWriter(Path(stream_to), model, sc, seeds[0], toml_text, draws[0]) \
         if stream_to is not None else None
     mode = mode or model.choose_mode(len(seeds))
@@ -274,21 +320,31 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
                 span = max(1, min(chunk_records, round(EARLY_CHECK_EVERY / s.record_every)))
             k1 = min(k + stride * span, n)   # short chunks early: the stability check samples the transient
             final = k1 == n
-            REC, RSIG, RLEAD, FAIL = model.run(X, k, k1, s.dt, stride, final, mode,
-                                               out=recs.out(model.n_records(k, k1, stride, final)))
-            first = -(-k // stride)
-            ts = (first + np.arange(REC.shape[0])) * stride * s.dt
-            bad = np.flatnonzero(FAIL >= 0)
-            if bad.size:
-                f = int(FAIL[bad].min())
-                count = model.n_records(k, f, stride, False)
-                recs.add(ts, REC, RSIG, RLEAD, count)
-                status = "diverged"
-                if writer is not None and recs.n:
-                    writer.append(*recs.view())
-                b = int(bad[np.argmin(FAIL[bad])])
-                raise model.diverged(f * s.dt, X[b:b + 1], [seeds[b]])
-            recs.add(ts, REC, RSIG, RLEAD, REC.shape[0])
+            ka = k
+            while ka < k1:   # the chunk in kernel calls of about 0.5 s while progress is shown
+                kb = min(k1, ka + pacer.steps) if pacer is not None else k1
+                fin = final and kb == k1
+                tic = _time.perf_counter()
+                REC, RSIG, RLEAD, FAIL = model.run(X, ka, kb, s.dt, stride, fin, mode,
+                                                   out=recs.out(model.n_records(ka, kb, stride, fin)))
+                first = -(-ka // stride)
+                ts = (first + np.arange(REC.shape[0])) * stride * s.dt
+                bad = np.flatnonzero(FAIL >= 0)
+                if bad.size:
+                    f = int(FAIL[bad].min())
+                    count = model.n_records(ka, f, stride, False)
+                    recs.add(ts, REC, RSIG, RLEAD, count)
+                    status = "diverged"
+                    if writer is not None and recs.n:
+                        writer.append(*recs.view())
+                    b = int(bad[np.argmin(FAIL[bad])])
+                    raise model.diverged(f * s.dt, X[b:b + 1], [seeds[b]])
+                recs.add(ts, REC, RSIG, RLEAD, REC.shape[0])
+                if pacer is not None:
+                    pacer.done(kb - ka, _time.perf_counter() - tic)
+                    if kb < k1:
+                        bar(kb * s.dt)
+                ka = kb
             k = k1
             if check_stab is not None:
                 check_stab(k * s.dt, X[0])

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import RuleError, ScenarioError
 
-__all__ = ["build_system", "joint_limit_violations", "sample_initial", "topology"]
+__all__ = ["build_system", "joint_limit_violations", "sample_initial", "topology", "with_topology"]
 
 
 def topology(sc: Any) -> Any:
@@ -18,6 +18,82 @@ def topology(sc: Any) -> Any:
     g = sc.graph
     return Topology.from_edges(g.n_robots, [tuple(e) for e in g.edges], {int(i): b for i, b in g.pinning},
                                g.clusters, index_base=g.index_base)
+
+
+def with_topology(sc: Any, topo: Any, *, offsets: Any = None, leaders: Any = None) -> Any:
+    """A new scenario on the network ``topo`` (a :class:`~cftlab.graph.Topology`), validated again.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario whose robots, gains and run are kept.
+    topo : Topology
+        The network, e.g. ``Topology.from_edges(n, edges=[(j, i, a_ij), ...], pinned={i: b_i},
+        clusters=[[...], ...])``; its ``index_base`` becomes ``graph.index_base``.
+    offsets : sequence of sequences of float, optional
+        The formation offsets r_i, one row of d values per robot. Default: the scenario's first n rows.
+    leaders : sequence of mappings, optional
+        One leader table per cluster (e.g. ``[{"kind": "circle", "radius": 1.5, "omega": 0.5}]``). Default: the
+        scenario's first K leaders.
+
+    Returns
+    -------
+    Scenario
+        The same scenario on the new network. Per-robot lists of the scenario that hold one value per robot
+        (robot parameters, explicit initial rows) keep their first n values when the network is smaller. A larger
+        network, or more clusters than the scenario has leaders, needs the values: the error names the key.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the key that does not fit the new network.
+    """
+    from ..errors import ScenarioError
+    from .loader import from_dict
+
+    n, K, base = topo.n, topo.n_clusters, topo.index_base
+    data = sc.to_dict()
+    n_old = data["graph"]["n_robots"]
+    data["graph"] = {
+        "index_base": base, "n_robots": n,
+        "clusters": [[int(i) + base for i in c] for c in topo.clusters],
+        "edges": [[int(j) + base, int(i) + base, float(w)] for j, i, w in zip(topo.src, topo.dst, topo.weight,
+                                                                            strict=True)],
+        "pinning": [[int(i) + base, float(b)] for i, b in enumerate(topo.pinning) if b > 0],
+    }
+
+    def first(key: str, rows: list[Any], count: int, what: str, how: str) -> list[Any]:
+        if len(rows) < count:
+            raise ScenarioError(key, f"{len(rows)} {what} given; the topology has {count} robots: {how}")
+        return list(rows[:count])
+
+    if offsets is not None:
+        data["formation"]["offsets"] = [[float(x) for x in row] for row in offsets]
+    else:
+        data["formation"]["offsets"] = first("formation.offsets", data["formation"]["offsets"], n, "offsets",
+                                             "pass offsets=[...] (one row per robot) to with_topology")
+    if leaders is not None:
+        data["leaders"] = [dict(lc) if not hasattr(lc, "model_dump") else lc.model_dump(exclude_none=True)
+                           for lc in leaders]
+    else:
+        if len(data["leaders"]) < K:
+            raise ScenarioError("leaders", f"{len(data['leaders'])} leaders given; the topology has {K} clusters: pass "
+                                "leaders=[{...}, ...] (one table per cluster) to with_topology")
+        data["leaders"] = data["leaders"][:K]
+    if n != n_old:
+        for which in ("true", "nominal"):
+            tab = data["robots"][which]
+            shared = getattr(type(getattr(sc.robots, which)), "shared_keys", ())
+            for key, v in tab.items():
+                if key not in shared and isinstance(v, list) and len(v) == n_old and n_old != 1:
+                    tab[key] = first(f"robots.{which}.{key}", v, n, "values (one per robot)",
+                                     "give one value for every robot or n values (sc.with_overrides)")
+        ini = data.get("initial", {})
+        for key in ("q", "qd", "xhat", "vhat", "ahat"):
+            rows = ini.get(key)
+            if isinstance(rows, list) and rows and isinstance(rows[0], list):
+                ini[key] = first(f"initial.{key}", rows, n, "rows", "give one row per robot (sc.with_overrides)")
+    return from_dict(data, source=sc.source, allow_python=sc._allow_python, base_dir=sc._base_dir)
 
 
 def _part(key: str, make: Any) -> Any:
@@ -53,7 +129,7 @@ def build_system(sc: Any, check_graph: bool = True) -> Any:
     from ..model.disturbance import Disturbance
     from ..model.leaders import LeaderSet
     from ..model.observer import FixedTimeObserver
-    from .loader import check_importable
+    from .loader import check_importable, scenario_path
 
     for k, lc in enumerate(sc.leaders):
         if lc.kind == "python":
@@ -66,7 +142,8 @@ def build_system(sc: Any, check_graph: bool = True) -> Any:
     d = sc.dof
     plant = _part("robots.true", lambda: robot.from_config(sc.robots.true, N, sc.robots.g))
     nominal = _part("robots.nominal", lambda: robot.from_config(sc.robots.nominal, N, sc.robots.g))
-    leaders = _part("leaders", lambda: LeaderSet(sc.leaders, d))
+    with scenario_path(sc._base_dir):   # a python leader's module next to the scenario file is found first
+        leaders = _part("leaders", lambda: LeaderSet(sc.leaders, d))
     c = sc.controller
     if c.adapt_start == "Te":  # adaptation starts at the observer's settling bound T_e (docs/model.md §6.7)
         from ..bounds import observer_time

@@ -6,8 +6,11 @@ problem, and a part's :class:`~cftlab.errors.RuleError` gets the path of the tab
 
 from __future__ import annotations
 
+import contextlib
 import copy
+import sys
 import tomllib
+from collections.abc import Iterator
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -37,14 +40,46 @@ def check_importable(key: str, module: str, allow: bool) -> None:
                         "allow it with --allow-python (CLI), allow_python=True (Python) or CFTLAB_ALLOW_PYTHON=1")
 
 
-def from_dict(data: dict[str, Any], source: str = "<memory>", allow_python: bool = False) -> Any:
+@contextlib.contextmanager
+def scenario_path(base_dir: str | Path | None) -> Iterator[None]:
+    """Put the scenario file's folder first on ``sys.path`` while the modules it names are imported, so that a
+    ``plugins`` module or a ``python`` leader's module next to the scenario file is found before any other."""
+    if base_dir is None:
+        yield
+        return
+    entry = str(base_dir)
+    sys.path.insert(0, entry)
+    try:
+        yield
+    finally:
+        with contextlib.suppress(ValueError):
+            sys.path.remove(entry)
+
+
+def from_dict(data: dict[str, Any], source: str = "<memory>", allow_python: bool = False,
+              base_dir: str | Path | None = None) -> Any:
     """Validate a raw mapping into a scenario (schema, then the cross-table rules).
 
-    ``allow_python``: let the scenario import the modules it names (``plugins``, ``python`` leaders).
+    Parameters
+    ----------
+    data : dict
+        The scenario's tables, as ``tomllib`` reads them.
+    source : str
+        Where it came from (named in error messages).
+    allow_python : bool
+        Let the scenario import the modules it names (``plugins``, ``python`` leaders).
+    base_dir : path, optional
+        The scenario file's folder: modules named by the scenario are looked for there first, and a
+        ``plugins`` entry that is a path (``"./my_controller.py"``) is relative to it (default: the working
+        directory). :func:`load_scenario` sets it for a file.
     """
     from .schema import scenario_model
 
-    _import_plugins(data, allow_python)
+    base = Path(base_dir).resolve() if base_dir is not None else None
+    if isinstance(data.get("plugins"), list):
+        data = {**data, "plugins": list(data["plugins"])}   # paths are made absolute in the copy
+    _import_plugins(data, allow_python, base)
+    _check_extras(data)
     model = scenario_model()
     try:
         sc = model.model_validate(data)
@@ -52,25 +87,126 @@ def from_dict(data: dict[str, Any], source: str = "<memory>", allow_python: bool
         raise _first_error(exc, source) from None
     sc._source = source
     sc._allow_python = allow_python
+    sc._base_dir = str(base) if base is not None else None
+    _fit_joint_defaults(sc)
     bad = sc.cross_check()
     if bad:
         raise ScenarioError(*bad[0])
     return sc
 
 
-def _import_plugins(data: dict[str, Any], allow: bool) -> None:
-    """Import the modules listed in ``plugins`` (they register their parts) before the schema is built."""
+EXTRAS = {"example-robot-data:": ("example-robot-data", "arms")}   # URDF prefix -> (distribution, extra)
+
+
+def _check_extras(data: dict[str, Any]) -> None:
+    """A URDF path of an optional package (``example-robot-data:...``) needs that package: one line naming the
+    extra that installs it."""
+    import importlib.metadata as im
+
+    robots = data.get("robots")
+    if not isinstance(robots, dict):
+        return
+    for which in ("true", "nominal"):
+        tab = robots.get(which)
+        urdf = tab.get("urdf") if isinstance(tab, dict) else None
+        if not isinstance(urdf, str):
+            continue
+        for prefix, (dist, extra) in EXTRAS.items():
+            if urdf.startswith(prefix):
+                try:
+                    im.distribution(dist)
+                except im.PackageNotFoundError:
+                    raise ScenarioError(f"robots.{which}.urdf", f"= {urdf!r}: needs the package {dist}, which is not "
+                                        f"installed; install the {extra} extra: pip install \"cftlab[{extra}]\""
+                                        ) from None
+
+
+def disturbance_default(name: str, d: int) -> list[float]:
+    """The default disturbance for d joints: the paper's d(t) = -0.1 col(cos t, sin t), continued over the joints
+    (joint k: amplitude -0.1, frequency 1 rad/s, phase 0 for odd k and -pi/2 for even k, counting from 1)."""
+    import math
+
+    return {"amplitude": [-0.1] * d, "omega": [1.0] * d,
+            "phase": [0.0 if k % 2 == 0 else -math.pi / 2 for k in range(d)]}[name]
+
+
+def _fit_joint_defaults(sc: Any) -> None:
+    """Defaults that depend on the number of joints follow it: a disturbance key the file does not set gets one
+    value per joint of the scenario's robot (the defaults of the part's Config are the paper's two joints)."""
+    dist = sc.disturbance
+    if dist.kind == "none":
+        return
+    try:
+        d = sc.dof
+    except Exception:   # an unknown robot model: cross_check and the schema name it
+        return
+    for name in ("amplitude", "omega", "phase"):
+        if name not in dist.model_fields_set and len(getattr(dist, name)) != d:
+            setattr(dist, name, disturbance_default(name, d))
+
+
+def is_plugin_path(name: str) -> bool:
+    """A ``plugins`` entry is a file path when it ends in ``.py`` or holds a path separator."""
+    return name.endswith(".py") or "/" in name or "\\" in name
+
+
+def _import_plugins(data: dict[str, Any], allow: bool, base: Path | None = None) -> None:
+    """Import the modules listed in ``plugins`` (they register their parts) before the schema is built.
+
+    An entry is a module name (looked for in the scenario's folder first, then on ``sys.path``) or a path to a
+    ``.py`` file, relative to the scenario's folder. A path, and a module name found as a file in the scenario's
+    folder, are written back as an absolute path, so the stored scenario loads from anywhere (a sweep's worker
+    processes, a result file's ``scenario_toml``)."""
     import importlib
 
     plugins = data.get("plugins", [])
     if not isinstance(plugins, list) or not all(isinstance(p, str) for p in plugins):
-        raise ScenarioError("plugins", f"= {_short(plugins)}: expected a list of module names")
+        raise ScenarioError("plugins", f"= {_short(plugins)}: expected a list of module names or .py file paths")
     for k, name in enumerate(plugins):
-        check_importable(f"plugins.{k}", name, allow)
+        key = f"plugins.{k}"
+        beside = base / f"{name}.py" if base is not None and name.isidentifier() else None
+        if is_plugin_path(name) or (beside is not None and beside.is_file() and name not in sys.modules):
+            path = (base or Path.cwd()) / Path(name if is_plugin_path(name) else f"{name}.py").expanduser()
+            path = path.resolve()
+            data["plugins"][k] = str(path)
+            _import_file(key, name, path, allow)
+            continue
+        check_importable(key, name, allow)
         try:
-            importlib.import_module(name)
+            with scenario_path(base):
+                importlib.import_module(name)
         except Exception as exc:
-            raise ScenarioError(f"plugins.{k}", f"= {name!r}: cannot import ({type(exc).__name__}: {exc})") from None
+            raise ScenarioError(key, f"= {name!r}: cannot import ({type(exc).__name__}: {exc})") from None
+
+
+def _import_file(key: str, name: str, path: Path, allow: bool) -> None:
+    """Import the plugin file ``path`` as the module named by its stem (once per process)."""
+    import importlib.util
+
+    mod_name = path.stem
+    if not path.is_file():
+        raise ScenarioError(key, f"= {name!r}: no such file ({path}); a plugin path is relative to the scenario "
+                            "file's folder")
+    if path.suffix != ".py" or not mod_name.isidentifier():
+        raise ScenarioError(key, f"= {name!r}: expected a .py file whose name is a Python identifier")
+    loaded = sys.modules.get(mod_name)
+    if loaded is not None:
+        if Path(getattr(loaded, "__file__", "") or "").resolve() == path:
+            return
+        raise ScenarioError(key, f"= {name!r}: a different module named {mod_name!r} is already imported "
+                            f"(from {getattr(loaded, '__file__', None)}); rename the file")
+    check_importable(key, name, allow)
+    spec = importlib.util.spec_from_file_location(mod_name, path)
+    if spec is None or spec.loader is None:   # pragma: no cover - a .py file always has a loader
+        raise ScenarioError(key, f"= {name!r}: cannot import")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[mod_name] = module
+    try:
+        with scenario_path(path.parent):
+            spec.loader.exec_module(module)
+    except Exception as exc:
+        del sys.modules[mod_name]
+        raise ScenarioError(key, f"= {name!r}: cannot import ({type(exc).__name__}: {exc})") from None
 
 
 def _union_tags() -> set[str]:
@@ -150,7 +286,8 @@ def load_scenario(name_or_path: str | Path, overrides: list[str] | dict[str, Any
         raise ScenarioError("", f"{source}: not valid TOML ({exc})") from None
     if overrides:
         data = apply_overrides(data, overrides)
-    return from_dict(data, source=source, allow_python=allow_python)
+    base = None if source.startswith("packaged:") else Path(source).resolve().parent
+    return from_dict(data, source=source, allow_python=allow_python, base_dir=base)
 
 
 def _read(name_or_path: str | Path) -> tuple[str, str]:

@@ -217,6 +217,7 @@ class ScenarioBase(Config):
 
     _source: str = PrivateAttr(default="<memory>")
     _allow_python: bool = PrivateAttr(default=False)
+    _base_dir: str | None = PrivateAttr(default=None)   # the scenario file's folder: plugins are found there first
 
     @property
     def dof(self) -> int:
@@ -252,6 +253,14 @@ class ScenarioBase(Config):
             for key, v in tab.model_dump().items():
                 if key not in shared and isinstance(v, list) and len(v) not in (1, N):
                     return [(f"robots.{which}.{key}", f"{len(v)} values given; expected 1 or graph.n_robots = {N}")]
+        dist = self.disturbance
+        if dist.kind != "none":
+            for name in ("amplitude", "omega", "phase"):
+                v = getattr(dist, name)
+                if len(v) != d:
+                    return [(f"disturbance.{name}", f"= {v}: expected d = {d} values (one per joint of robots.model = "
+                             f"{self.robots.model!r}); set disturbance.{name} with {d} values, leave it out to get "  # type: ignore[attr-defined]
+                             f"the default for {d} joints, or set disturbance.kind = \"none\"")]
         ini = self.initial  # type: ignore[attr-defined]
         if ini.q_center is not None:
             if ini.explicit("q"):
@@ -327,13 +336,14 @@ def scenario_model() -> type:
 
 def _scenario_methods() -> None:
     """Construction, serialisation and assembly methods of every scenario model (kept apart from the fields)."""
-    from .build import build_system, sample_initial, topology
+    from .build import build_system, sample_initial, topology, with_topology
     from .loader import apply_overrides, from_dict
 
-    def from_dict_(cls: type, data: dict[str, Any], source: str = "<memory>", allow_python: bool = False
-                   ) -> ScenarioBase:
-        """Validate a raw mapping; raises :class:`~cftlab.errors.ScenarioError` naming the first problem."""
-        return from_dict(data, source, allow_python)
+    def from_dict_(cls: type, data: dict[str, Any], source: str = "<memory>", allow_python: bool = False,
+                   base_dir: str | None = None) -> ScenarioBase:
+        """Validate a raw mapping; raises :class:`~cftlab.errors.ScenarioError` naming the first problem.
+        ``base_dir``: the folder where the modules the scenario names are looked for first."""
+        return from_dict(data, source, allow_python, base_dir)
 
     def to_dict(self: ScenarioBase) -> dict[str, Any]:
         """The scenario as a plain mapping. Sub-tables of plugin controllers other than the chosen one are left
@@ -345,8 +355,13 @@ def _scenario_methods() -> None:
         for spec in registry.CONTROLLERS.values():
             if spec.table and not spec.module.startswith("cftlab") and spec.kind != kind:
                 out["controller"].pop(spec.table, None)
+        from pathlib import Path
+
+        from .loader import is_plugin_path
+
         mod = registry.CONTROLLERS[kind].module
-        if not mod.startswith("cftlab") and mod not in out["plugins"]:
+        stems = {Path(p).stem for p in out["plugins"] if is_plugin_path(p)}
+        if not mod.startswith("cftlab") and mod not in out["plugins"] and mod not in stems:
             out["plugins"] = [*out["plugins"], mod]
         return out
 
@@ -358,7 +373,7 @@ def _scenario_methods() -> None:
 
     def with_overrides(self: ScenarioBase, overrides: list[str] | dict[str, Any]) -> ScenarioBase:
         """A new scenario with ``key.path=value`` overrides applied and validated again."""
-        return from_dict(apply_overrides(self.to_dict(), overrides), self._source, self._allow_python)
+        return from_dict(apply_overrides(self.to_dict(), overrides), self._source, self._allow_python, self._base_dir)
 
     ScenarioBase.from_dict = classmethod(from_dict_)  # type: ignore[attr-defined]
     ScenarioBase.to_dict = to_dict  # type: ignore[attr-defined]
@@ -366,5 +381,6 @@ def _scenario_methods() -> None:
     ScenarioBase.with_overrides = with_overrides  # type: ignore[attr-defined]
     ScenarioBase.source = property(lambda self: self._source)  # type: ignore[attr-defined]
     ScenarioBase.topology = topology  # type: ignore[attr-defined]
+    ScenarioBase.with_topology = with_topology  # type: ignore[attr-defined]
     ScenarioBase.build = build_system  # type: ignore[attr-defined]
     ScenarioBase.sample_initial = sample_initial  # type: ignore[attr-defined]
