@@ -280,3 +280,52 @@ def test_progress_advances_within_a_chunk_and_the_result_is_bit_identical(monkey
     for name in ("q", "qd", "e", "tau", "xhat"):
         np.testing.assert_array_equal(res.ds[name].values, ref.ds[name].values)
     assert len(seen) > 400 // 7 and seen == sorted(seen) and seen[-1] == pytest.approx(0.2)
+
+
+SLIDER_URDF = """<robot name="slider">
+  <link name="base"/>
+  <link name="cart"><inertial><mass value="2.0"/><origin xyz="0 0 0"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="pole"><inertial><mass value="0.5"/><origin xyz="0 0 0.25"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.001" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="slide" type="prismatic"><parent link="base"/><child link="cart"/><axis xyz="1 0 0"/>
+    <limit lower="-1" upper="1" effort="50" velocity="2"/></joint>
+  <joint name="hinge" type="revolute"><parent link="cart"/><child link="pole"/><axis xyz="0 1 0"/>
+    <limit lower="-3" upper="3" effort="20" velocity="5"/></joint>
+</robot>
+"""
+
+
+def test_units_follow_the_joint_type(tmp_path):
+    """A prismatic joint's position is in m, its force in N: in the result attributes and in the figures."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import xarray as xr
+
+    from cftlab import plots
+    from cftlab.results import Result
+    from cftlab.simulation import joint_units
+
+    path = tmp_path / "slider.urdf"
+    path.write_text(SLIDER_URDF)
+    arm = cft.robots.from_urdf(str(path))
+    assert joint_units(arm) == ["m", "rad"]
+
+    class Gantry:
+        dof = 2
+        joint_types = ("prismatic", "prismatic")
+
+    assert joint_units(Gantry()) == ["m", "m"]
+    assert joint_units(cft.robots.TwoLinkArm.from_physical(1, 1, 1, 1, 0.5, 0.5)) == ["rad", "rad"]
+
+    t = np.linspace(0, 1, 5)
+    z = np.zeros((5, 1, 2), np.float32)
+    ds = xr.Dataset({k: (("time", "robot", "axis"), z) for k in ("e", "ed", "eps", "tau", "q")},
+                    coords={"time": t, "robot": [1], "axis": [1, 2]}).assign(cluster=("robot", [1]))
+    ds.attrs.update({"dof": 2, "joint_units": '["m", "rad"]', "scenario_toml": ""})
+    res = Result(ds)
+    fig7, fig8, fig10 = plots.fig7(res), plots.fig8(res), plots.fig10(res)
+    assert [ax.get_ylabel().rsplit(" ", 1)[1] for ax in fig7.get_axes()] == ["(m)", "(rad)"]
+    assert fig8.get_axes()[0].get_ylabel().endswith("(m/s)") and fig8.get_axes()[1].get_ylabel().endswith("(rad/s)")
+    assert fig10.get_axes()[0].get_ylabel().endswith("(N)") and fig10.get_axes()[1].get_ylabel().endswith("(N m)")

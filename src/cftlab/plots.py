@@ -113,6 +113,28 @@ def _jlabel(res, a: int) -> str:
     return str(res.ds["axis"].values[a])
 
 
+def joint_units(res) -> list[str]:
+    """Position unit of each joint of a result: ``rad`` for a revolute joint, ``m`` for a prismatic one (the
+    result attribute ``joint_units``; results written before it existed are revolute throughout)."""
+    import json
+
+    d = _dof(res)
+    raw = res.ds.attrs.get("joint_units")
+    units = json.loads(raw) if isinstance(raw, str) else None
+    return list(units) if isinstance(units, list) and len(units) == d else ["rad"] * d
+
+
+def _common_unit(res) -> str:
+    """The position unit of all joints (``rad, m`` when revolute and prismatic joints are mixed)."""
+    return ", ".join(dict.fromkeys(joint_units(res)))
+
+
+def _units(res, a: int) -> dict[str, str]:
+    """Format fields of joint a's labels: ``u`` position (rad / m), ``v`` velocity, ``f`` generalised force."""
+    u = joint_units(res)[a]
+    return {"u": u, "v": f"{u}/s", "f": "N" if u == "m" else "N m"}
+
+
 MAX_COLS = 4
 """Per-joint panels wrap into rows of at most this many columns."""
 
@@ -187,12 +209,14 @@ def _per_robot(ax, res, var: str, axis: int, ylabel: str, title: str, legend: bo
 
 def _per_axis_figure(res, var: str, ylabel: str, title: str):
     """One panel per joint of ``var`` for every robot (rows of at most :data:`MAX_COLS` panels);
-    ``ylabel`` is formatted with ``a`` (the joint's 1-based label)."""
+    ``ylabel`` is formatted with ``a`` (the joint's 1-based label) and the joint's units ``u``, ``v``, ``f``
+    (:func:`_units`)."""
     d = _dof(res)
     with style():
         fig, (axes,) = _joint_axes(d)
         for a, ax in enumerate(axes):
-            _per_robot(ax, res, var, a, ylabel.format(a=_jlabel(res, a)), f"({_letters(a)}) {_jname(res, a)}",
+            _per_robot(ax, res, var, a, ylabel.format(a=_jlabel(res, a), **_units(res, a)),
+                       f"({_letters(a)}) {_jname(res, a)}",
                        legend=a == _legend_panel(d))
         fig.suptitle(title)
     return fig
@@ -249,8 +273,8 @@ def fig5(res, times: Sequence[float] | None = None):
                 ax.plot(x0[j, list(ds["leader"].values).index(c), 0], x0[j, list(ds["leader"].values).index(c), 1],
                         "k*", ms=6)
             ax.annotate(f"t = {t[j]:.1f} s", q[j, 0], fontsize=7, xytext=(4, 4), textcoords="offset points")
-        ax.set_xlabel("$q_{i,1}$ / X (rad)")
-        ax.set_ylabel("$q_{i,2}$ / Y (rad)")
+        ax.set_xlabel(f"$q_{{i,1}}$ / X ({_units(res, 0)['u']})")
+        ax.set_ylabel(f"$q_{{i,2}}$ / Y ({_units(res, 1)['u']})")
         ax.set_title("Fig. 5: cluster formation tracking on the XY plane\n(dots: initial positions; "
                      "formations and leaders (*) at t = " + ", ".join(f"{x:.1f}" for x in times) + " s)")
         ax.set_aspect("equal", adjustable="datalim")
@@ -280,7 +304,7 @@ def _fig5_joints(res, times: Sequence[float] | None):
                 ax.axvline(t[j], color="0.5", lw=0.6, ls=":", zorder=0)
                 ax.scatter(np.full(q.shape[1], t[j]), q[j, :, a], c=cols, s=9, zorder=3)
             ax.set_xlabel("time $t$ (s)")
-            ax.set_ylabel(f"$q_{{i,{_jlabel(res, a)}}}$ (rad)")
+            ax.set_ylabel(f"$q_{{i,{_jlabel(res, a)}}}$ ({_units(res, a)['u']})")
             ax.set_title(f"({_letters(a)}) {_jname(res, a)}")
             if a == _legend_panel(d):
                 ax.legend(ncol=2, fontsize=6.5)
@@ -295,14 +319,14 @@ def fig6(res):
     """Fig. 6: tracking errors e_i, observer errors x~_i and local errors e^_i, one panel per joint each
     (three blocks of rows; for d = 2: (a, b), (c, d), (e, f) as in the paper)."""
     d = _dof(res)
-    rows = (("e", "$e_{{i,{a}}}$ (rad)", "tracking error"),
-            ("xtilde", "$\\tilde x_{{i,{a}}}$ (rad)", "observer error"),
-            ("e_hat", "$\\hat e_{{i,{a}}}$ (rad)", "local error"))
+    rows = (("e", "$e_{{i,{a}}}$ ({u})", "tracking error"),
+            ("xtilde", "$\\tilde x_{{i,{a}}}$ ({u})", "observer error"),
+            ("e_hat", "$\\hat e_{{i,{a}}}$ ({u})", "local error"))
     with style():
         fig, axes = _joint_axes(d, groups=3, row_h=8 / 3)
         for g, (var, ylabel, what) in enumerate(rows):
             for a in range(d):
-                _per_robot(axes[g][a], res, var, a, ylabel.format(a=_jlabel(res, a)),
+                _per_robot(axes[g][a], res, var, a, ylabel.format(a=_jlabel(res, a), **_units(res, a)),
                            f"({_letters(g * d + a)}) {what}, {_jname(res, a)}", legend=g == 0 and a == _legend_panel(d))
         fig.suptitle("Fig. 6: tracking, observer and local errors")
     return fig
@@ -313,7 +337,7 @@ def fig7(res, band: float = 0.1):
     from .metrics import tracking_time
 
     t_in = tracking_time(res.ds, band)
-    fig = _per_axis_figure(res, "e", "$e_{{i,{a}}}$ (rad)", f"Fig. 7: tracking errors within ±{band:g}")
+    fig = _per_axis_figure(res, "e", "$e_{{i,{a}}}$ ({u})", f"Fig. 7: tracking errors within ±{band:g}")
     with style():
         for ax in fig.get_axes():
             ax.axhspan(-band, band, color="0.85", zorder=0)
@@ -327,7 +351,7 @@ def fig7(res, band: float = 0.1):
 
 def fig8(res):
     """Fig. 8: velocity tracking errors ė_i = q̇_i − v_{0,k} (one panel per joint)."""
-    return _per_axis_figure(res, "ed", "$\\dot e_{{i,{a}}}$ (rad/s)", "Fig. 8: velocity tracking errors")
+    return _per_axis_figure(res, "ed", "$\\dot e_{{i,{a}}}$ ({v})", "Fig. 8: velocity tracking errors")
 
 
 def _no_data_panel(ax, text: str) -> None:
@@ -382,7 +406,7 @@ def fig9(res):
 
 def fig10(res):
     """Fig. 10: NN approximation error ε_i = F_i − K̂_iᵀφ_i (one panel per joint)."""
-    return _per_axis_figure(res, "eps", "$\\varepsilon_{{i,{a}}}$ (N m)",
+    return _per_axis_figure(res, "eps", "$\\varepsilon_{{i,{a}}}$ ({f})",
                             "Fig. 10: RBF approximation error of the lumped uncertainty")
 
 
@@ -426,7 +450,7 @@ def _fig11_joints(res_comp, res_nocomp, robot: int):
                                     (res_comp, "C0", f"with compensation ({_controller_kind(res_comp.ds)})", 1.1)):
                 ax.plot(res.ds["time"].values, res.ds["tau"].values[:, robot, a], color=c, lw=lw, label=lab)
             ax.set_xlabel("time $t$ (s)")
-            ax.set_ylabel(f"$\\tau_{{{rb},{_jlabel(res_comp, a)}}}$ (N m)")
+            ax.set_ylabel(f"$\\tau_{{{rb},{_jlabel(res_comp, a)}}}$ ({_units(res_comp, a)['f']})")
             ax.set_title(f"({_letters(a)}) {_jname(res_comp, a)}")
             if a == 0:
                 ax.legend()
@@ -476,13 +500,13 @@ def events(res):
     with style():
         fig, axes = plt.subplots(1, 2, figsize=(12, 4.4), constrained_layout=True, sharex=True)
         axes[0].semilogy(t, np.maximum(e, 1e-12), color="k", lw=1.0)
-        axes[0].set_ylabel(r"$\max_i\,|e_i|$ (rad)")
+        axes[0].set_ylabel(rf"$\max_i\,|e_i|$ ({_common_unit(res)})")
         axes[0].set_title("(a) tracking error, worst robot and joint")
         for c in np.unique(cl):
             i0 = int(np.flatnonzero(cl == c)[0])
             axes[1].semilogy(t, np.maximum(xt[:, cl == c].max(axis=1), 1e-12), color=cols[i0], lw=1.0,
                              label=f"cluster {c}")
-        axes[1].set_ylabel(r"$\max_{i\in V_k}|\tilde x_i|$ (rad)")
+        axes[1].set_ylabel(rf"$\max_{{i\in V_k}}|\tilde x_i|$ ({_common_unit(res)})")
         axes[1].set_title("(b) observer error per cluster")
         # the legend and the list of events beside the panels, where no curve of any scenario can be
         axes[1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
@@ -583,8 +607,8 @@ def _animation_xy(plt, res, idx_frames: np.ndarray):
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal", adjustable="box")
-    ax.set_xlabel("$q_{i,1}$ / X (rad)")
-    ax.set_ylabel("$q_{i,2}$ / Y (rad)")
+    ax.set_xlabel(f"$q_{{i,1}}$ / X ({_units(res, 0)['u']})")
+    ax.set_ylabel(f"$q_{{i,2}}$ / Y ({_units(res, 1)['u']})")
     for k in range(len(leaders)):
         ax.plot(x0[:, k, 0], x0[:, k, 1], color="0.6", lw=0.7, ls="--")
     dots = ax.scatter(q[0, :, 0], q[0, :, 1], c=cols, s=22, zorder=3)
@@ -634,7 +658,7 @@ def _animation_joints(res, idx_frames: np.ndarray):
         lines.append([ax.plot([], [], color=cols[i], ls=styles[i], lw=0.9)[0] for i in range(e.shape[1])])
         heads.append(ax.scatter(np.zeros(e.shape[1]), e[0, :, a], c=cols, s=10, zorder=3))
         ax.set_xlabel("time $t$ (s)")
-        ax.set_ylabel(f"$e_{{i,{_jlabel(res, a)}}}$ (rad)")
+        ax.set_ylabel(f"$e_{{i,{_jlabel(res, a)}}}$ ({_units(res, a)['u']})")
         ax.set_title(f"({_letters(a)}) {_jname(res, a)}")
     uniq = list(dict.fromkeys(cl.tolist()))
     proxies = [Line2D([], [], color=cols[int(np.flatnonzero(cl == c)[0])], label=f"cluster {c}") for c in uniq]

@@ -610,8 +610,6 @@ def _dataset(model, sc: Scenario, ts: np.ndarray, rec: np.ndarray, sig: np.ndarr
     }
     ev = model.events
     if ev is not None:   # the intervals of the events and what is active on each (docs/model.md §12)
-        import json
-
         spans = ev.intervals
         attrs["event_t0"] = np.asarray([a for a, _ in spans], float)
         attrs["event_t1"] = np.asarray([b for _, b in spans], float)
@@ -624,8 +622,14 @@ def _dataset(model, sc: Scenario, ts: np.ndarray, rec: np.ndarray, sig: np.ndarr
     if lay.n_neurons:
         coords["neuron"] = np.arange(1, lay.n_neurons + 1)
     ds = xr.Dataset(data, coords=coords, attrs=attrs)
-    units = {"q": "rad", "qd": "rad/s", "tau": "N m", "tau1": "N m", "tau2": "N m", "psi": "N m",
-             "F": "N m", "eps": "N m", "e": "rad", "ed": "rad/s", "time": "s"}
+    ju = joint_units(model.plant)
+    ds.attrs["joint_units"] = json.dumps(ju)
+    pos = ju[0] if len(set(ju)) == 1 else "rad or m per joint (attribute joint_units)"
+    vel = f"{ju[0]}/s" if len(set(ju)) == 1 else "rad/s or m/s per joint (attribute joint_units)"
+    force = ("N" if ju[0] == "m" else "N m") if len(set(ju)) == 1 else "N m or N per joint (attribute joint_units)"
+    units = {"q": pos, "qd": vel, "tau": force, "tau1": force, "tau2": force, "psi": force,
+             "F": force, "eps": force, "e": pos, "ed": vel, "e_hat": pos, "ed_hat": vel, "xhat": pos, "vhat": vel,
+             "xtilde": pos, "vtilde": vel, "time": "s"}
     for k, u in units.items():
         if k in ds:
             ds[k].attrs["units"] = u
@@ -633,6 +637,21 @@ def _dataset(model, sc: Scenario, ts: np.ndarray, rec: np.ndarray, sig: np.ndarr
         ds["Khat_norm"].attrs["long_name"] = "Frobenius norm of the RBF weights K_hat (simulation.record_khat = "\
                                              "true records K_hat itself)"
     return ds
+
+
+def joint_units(robot: Any) -> list[str]:
+    """The position unit of each joint of a robot model: ``"m"`` for a prismatic joint, ``"rad"`` otherwise.
+
+    A robot class says which joints are prismatic with an attribute ``joint_types`` (a sequence of
+    ``"revolute"`` / ``"prismatic"``, one per joint); URDF arms read it from their tree. Without either, every
+    joint is revolute."""
+    d = int(robot.dof)
+    kinds = getattr(robot, "joint_types", None)
+    if kinds is None and hasattr(getattr(robot, "tree", None), "jtype"):
+        kinds = ["prismatic" if int(j) == 1 else "revolute" for j in robot.tree.jtype]
+    if kinds is None or len(kinds) != d:
+        return ["rad"] * d
+    return ["m" if str(k) == "prismatic" else "rad" for k in kinds]
 
 
 def _initial_text(sc: Scenario) -> str:
