@@ -127,7 +127,8 @@ def test_a_python_leader_module_next_to_the_scenario_file_is_found(tmp_path, mon
         import math
 
         def wave(t):
-            return [math.sin(t), math.cos(t)]
+            s, c = math.sin(t), math.cos(t)
+            return [s, c], [c, -s], [-s, -c]
     """))
     text = cft.load_scenario("paper").to_toml()
     data = tomllib.loads(text)
@@ -140,6 +141,7 @@ def test_a_python_leader_module_next_to_the_scenario_file_is_found(tmp_path, mon
     assert "fh_leader_mod" in sys.modules
     assert sys.modules["fh_leader_mod"].__file__ == str(folder / "fh_leader_mod.py")
     assert model.leaders.has_table
+    model.leaders.tabulate(0.01, 5e-4, model.tableau.c)   # the function is called, and its (x, v, a) fit d = 2
 
 
 def test_with_topology_puts_an_edge_list_network_into_a_scenario():
@@ -329,3 +331,54 @@ def test_units_follow_the_joint_type(tmp_path):
     assert [ax.get_ylabel().rsplit(" ", 1)[1] for ax in fig7.get_axes()] == ["(m)", "(rad)"]
     assert fig8.get_axes()[0].get_ylabel().endswith("(m/s)") and fig8.get_axes()[1].get_ylabel().endswith("(rad/s)")
     assert fig10.get_axes()[0].get_ylabel().endswith("(N)") and fig10.get_axes()[1].get_ylabel().endswith("(N m)")
+
+
+def _helper(x):   # a plain Python function: numba cannot call it from a compiled law
+    return 2.0 * x
+
+
+def _controller_with(law_fn):
+    from typing import ClassVar
+
+    from cftlab.engine.part import Part
+
+    class Bad(Part):
+        laws: ClassVar[dict] = {"control": law_fn}
+
+    return Bad
+
+
+def test_a_law_is_checked_when_it_is_registered():
+    """One line naming the law, its file and line, at registration (not a numba dump at the first compile)."""
+    from cftlab.errors import ConfigError
+
+    @cft.law
+    def calls_helper(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
+        for k in range(q.shape[0]):
+            tau1[k] = _helper(e[k])
+
+    @cft.law
+    def unknown_name(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
+        for k in range(q.shape[0]):
+            tau1[k] = no_such_gain * e[k]  # noqa: F821
+
+    @cft.law
+    def short(P, i, t):
+        pass
+
+    def not_a_law(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
+        pass
+
+    here = r"tests/test_first_hour\.py:\d+"
+    cases = [(calls_helper, rf"law control = '.*calls_helper' \(.*{here}\): calls _helper, a plain Python "
+                            rf"function \(.*{here}\); numba cannot call it from compiled code: decorate _helper "
+                            r"with @cft\.law$"),
+             (unknown_name, rf"law control = '.*unknown_name' \(.*{here}\): name 'no_such_gain' is not defined "
+                            rf"\(.*{here}\)$"),
+             (short, r"takes 3 parameters \(P, i, t\); expected 17: control\(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, "
+                     r"tau1, tau2, s, nn, work\)$"),
+             (not_a_law, r"law control = '.*not_a_law' .* is a plain Python function; decorate it with @cft\.law$")]
+    for fn, pattern in cases:
+        with pytest.raises(ConfigError, match=r"^controller 'fh-bad': " + pattern if fn is not short else pattern):
+            cft.register_controller("fh-bad", _controller_with(fn))
+        assert "fh-bad" not in cft.registry.CONTROLLERS

@@ -12,8 +12,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["CONTROLLERS", "LEADERS", "ROBOTS", "ControllerSpec", "register_controller", "register_leader",
-           "register_robot", "version"]
+__all__ = ["CONTROLLERS", "LEADERS", "ROBOTS", "ControllerSpec", "check_law", "register_controller",
+           "register_leader", "register_robot", "version"]
 
 
 @dataclass(frozen=True)
@@ -50,11 +50,15 @@ def register_controller(kind: str, cls: type, *, table: str | None = None,
         The name scenario files use.
     cls : type
         A :class:`cftlab.engine.part.Part` with ``Config``, ``laws = {"control": law}``, ``blocks`` and
-        ``params()``; built as ``cls(cfg, n_robots=N, dof=d)`` unless ``build`` is given.
+        ``params()``; built as ``cls(cfg, n_robots=N, dof=d)`` unless ``build`` is given. Its laws are checked
+        first (:func:`check_law`): a wrong signature, an undefined name or a plain helper function is a one-line
+        :class:`~cftlab.errors.ConfigError` naming the law, its file and line.
     table : str, optional
         The sub-table ``controller.<table>`` holding its configuration (default: the kind, with ``-`` as ``_``).
     """
     tab = table or kind.replace("-", "_")
+    for name, fn in getattr(cls, "laws", {}).items():
+        check_law("controller", kind, name, fn)
 
     def default_build(common: Any, sub: Any, n_robots: int, dof: int) -> Any:
         return cls(sub, n_robots=n_robots, dof=dof)
@@ -65,13 +69,22 @@ def register_controller(kind: str, cls: type, *, table: str | None = None,
 
 
 def register_robot(cls: type) -> None:
-    """Make ``robots.model = cls.kind`` available (``cls.from_config(cfg, n_robots, g)`` builds it)."""
+    """Make ``robots.model = cls.kind`` available (``cls.from_config(cfg, n_robots, g)`` builds it).
+
+    The laws are checked first (:func:`check_law`): a wrong signature, an undefined name or a plain helper
+    function is a one-line :class:`~cftlab.errors.ConfigError` naming the law, its file and line."""
+    nf = int(getattr(cls, "n_features", 0))
+    for name, fn in getattr(cls, "laws", {}).items():
+        check_law("robot", cls.kind, name, fn, extra=1 if nf and name in ("mass", "coriolis", "bias", "gravity")
+                  else 0)
     ROBOTS[cls.kind] = cls
     _VERSION[0] += 1
 
 
 def register_leader(cls: type) -> None:
-    """Make ``[[leaders]] kind = cls.kind`` available (see :class:`cftlab.model.leaders.LeaderKind`)."""
+    """Make ``[[leaders]] kind = cls.kind`` available (see :class:`cftlab.model.leaders.LeaderKind`); its law
+    is checked first (:func:`check_law`)."""
+    check_law("leader", cls.kind, "law", cls.law)
     LEADERS[cls.kind] = cls
     _VERSION[0] += 1
 
@@ -92,6 +105,76 @@ def _register_packaged() -> None:
             if hasattr(mod, "register"):
                 mod.register(me)
     leaders.register(me)
+
+
+
+# ----------------------------------------------------------------------------- checks at registration
+#: the parameters of each law a part may give, by part and law name (a robot law with features takes ``f`` last)
+LAW_SIGNATURES: dict[str, dict[str, tuple[str, ...]]] = {
+    "controller": {"control": ("P", "i", "t", "q", "qd", "e", "ed", "ah", "M0", "h0", "c", "dc", "tau1", "tau2", "s",
+                               "nn", "work"),
+                   "project": ("P", "i", "x", "o"), "lanes": ("P", "E", "ED", "OUT", "n")},
+    "robot": {"mass": ("P", "i", "q", "M"), "coriolis": ("P", "i", "q", "qd", "C"), "bias": ("P", "i", "q", "qd", "h"),
+              "gravity": ("P", "i", "q", "G"), "solve": ("P", "i", "M", "b", "x"), "features": ("Q", "lo", "n", "F")},
+    "leader": {"law": ("P", "t", "G")},
+}
+
+
+def _where(fn: Any) -> tuple[Any, str]:
+    py = getattr(fn, "py_func", fn)
+    code = getattr(py, "__code__", None)
+    return py, (f"{code.co_filename}:{code.co_firstlineno}" if code is not None else "?")
+
+
+def check_law(part: str, kind: str, name: str, fn: Any, extra: int = 0) -> None:
+    """Refuse a law at registration, in one line naming the law, its file and line: not a ``@cft.law``, the
+    wrong number of parameters, or a global name that is undefined or a plain Python function (numba cannot call
+    it from compiled code: it must be a ``@cft.law`` too)."""
+    import builtins
+    import dis
+    import inspect
+    import types
+
+    from .errors import ConfigError
+
+    py, where = _where(fn)
+    label = f"{part} {kind!r}: law {name} = {getattr(py, '__qualname__', py)!r} ({where})"
+    if not hasattr(fn, "py_func"):
+        raise ConfigError(f"{label} is a plain Python function; decorate it with @cft.law")
+    want = LAW_SIGNATURES.get(part, {}).get(name)
+    if want is not None:
+        got = list(inspect.signature(py).parameters)
+        if len(got) != len(want) + extra:
+            sig = ", ".join(want) + (", f" if extra else "")
+            raise ConfigError(f"{label} takes {len(got)} parameters ({', '.join(got)}); expected {len(want) + extra}: "
+                              f"{name}({sig})")
+    seen: set[int] = set()
+
+    def visit(f: Any, label: str) -> None:
+        pyf, _ = _where(f)
+        code = getattr(pyf, "__code__", None)
+        if code is None or id(code) in seen:
+            return
+        seen.add(id(code))
+        glob = getattr(pyf, "__globals__", {})
+        codes = [code, *(c for c in code.co_consts if isinstance(c, types.CodeType))]
+        for co in codes:
+            for ins in dis.get_instructions(co):
+                if ins.opname != "LOAD_GLOBAL":
+                    continue
+                g = ins.argval
+                line = ins.positions.lineno if ins.positions is not None else co.co_firstlineno
+                at = f"{co.co_filename}:{line}"
+                if g not in glob and not hasattr(builtins, g):
+                    raise ConfigError(f"{label}: name {g!r} is not defined ({at})")
+                val = glob.get(g)
+                if isinstance(val, types.FunctionType):
+                    raise ConfigError(f"{label}: calls {g}, a plain Python function ({at}); numba cannot call it from "
+                                      f"compiled code: decorate {g} with @cft.law")
+                if hasattr(val, "py_func"):
+                    visit(val, label)
+
+    visit(fn, label)
 
 
 _register_packaged()
