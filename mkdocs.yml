@@ -60,6 +60,9 @@ nav:
       - Your own network: tutorials/03_own_network.md
       - Your own controller: tutorials/04_own_controller.md
       - Your own robot: tutorials/05_own_robot.md
+      - Your own leader: tutorials/06_own_leader.md
+      - Faults and the robustness study: tutorials/07_faults_robustness.md
+      - A sweep on a Dask cluster: tutorials/08_sweep_dask.md
   - How-to guides:
       - howto/index.md
       - URDF arms: howto/urdf.md

@@ -10,10 +10,9 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import save
-
 import matplotlib.pyplot as plt
 import numpy as np
+from _common import save
 
 import cftlab as cft
 

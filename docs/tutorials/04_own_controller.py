@@ -42,6 +42,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import matplotlib.pyplot as plt
 from _common import save, workdir
 
 import cftlab as cft
@@ -139,8 +140,6 @@ save(plots.fig7(res), "04_fig7")
 # sliding variable:
 
 # %%
-import matplotlib.pyplot as plt
-
 fig, ax = plt.subplots(figsize=(7, 3), constrained_layout=True)
 for j in res.ds["axis"].values:
     res.ds["z"].sel(robot=1, axis=j).plot(ax=ax, label=f"z, joint {j}")

@@ -6,7 +6,7 @@
 # | law | writes | |
 # |---|---|---|
 # | `mass(P, i, q, M)` | the d × d mass matrix of robot `i` | required |
-# | `coriolis(P, i, q, qd, C)` **or** `bias(P, i, q, qd, h)` | the Coriolis matrix, or the bias h = C q̇ + g | one of the two |
+# | `coriolis(P, i, q, qd, C)` or `bias(P, i, q, qd, h)` | the Coriolis matrix, or h = C q̇ + g | one of them |
 # | `gravity(P, i, q, G)` | the gravity vector | required |
 # | `solve(P, i, M, b, x)` | x = M⁻¹ b | optional (default: Cholesky) |
 #
@@ -17,7 +17,7 @@
 #
 # The two robots here have one joint each (d = 1):
 #
-# - a **pendulum**: M = m l² + I_c, C = 0, g(q) = m g l sin q;
+# - a **pendulum**: M = m l_c² + I_c, C = 0, g(q) = m g l_c sin q;
 # - a **vertical slider** (prismatic): M = m, C = 0, g = m g.
 
 # %%
@@ -27,9 +27,8 @@ from pathlib import Path
 from typing import Annotated, Any, ClassVar, NamedTuple
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import save
-
 import numpy as np
+from _common import save
 from pydantic import Field
 
 import cftlab as cft
@@ -42,20 +41,20 @@ PosList = list[Annotated[float, Field(gt=0, allow_inf_nan=False)]]
 
 class PendulumConfig(Config):
     m: PosList          # kg
-    l: PosList          # m, pivot to the centre of mass
+    lc: PosList         # m, pivot to the centre of mass
     Ic: PosList = Field(default_factory=lambda: [0.01])   # kg m^2 about the centre of mass
 
 
 class PendulumParams(NamedTuple):
     m: np.ndarray
-    l: np.ndarray
+    lc: np.ndarray
     Ic: np.ndarray
     g: float
 
 
 @cft.law
 def pendulum_mass(P, i, q, M):
-    M[0, 0] = P.m[i] * P.l[i] ** 2 + P.Ic[i]
+    M[0, 0] = P.m[i] * P.lc[i] ** 2 + P.Ic[i]
 
 
 @cft.law
@@ -65,7 +64,7 @@ def pendulum_coriolis(P, i, q, qd, C):
 
 @cft.law
 def pendulum_gravity(P, i, q, G):
-    G[0] = P.m[i] * P.g * P.l[i] * math.sin(q[0])
+    G[0] = P.m[i] * P.g * P.lc[i] * math.sin(q[0])
 
 
 class Pendulum(Robot):
@@ -76,17 +75,17 @@ class Pendulum(Robot):
     laws: ClassVar[dict[str, Any]] = {"mass": pendulum_mass, "coriolis": pendulum_coriolis,
                                       "gravity": pendulum_gravity}
 
-    def __init__(self, m, l, Ic, g: float) -> None:   # (not `inertia`: that is the Robot method M(q))
-        self.m, self.l, self.Ic = (np.ascontiguousarray(v, dtype=float) for v in (m, l, Ic))
+    def __init__(self, m, lc, Ic, g: float) -> None:   # (not `inertia`: that is the Robot method M(q))
+        self.m, self.lc, self.Ic = (np.ascontiguousarray(v, dtype=float) for v in (m, lc, Ic))
         self.g, self.n_robots = float(g), len(self.m)
 
     @classmethod
     def from_config(cls, cfg: PendulumConfig, n_robots: int, g: float) -> "Pendulum":
         col = lambda v: np.broadcast_to(np.asarray(v, float), (n_robots,))  # noqa: E731 (1 or N values)
-        return cls(col(cfg.m), col(cfg.l), col(cfg.Ic), g)
+        return cls(col(cfg.m), col(cfg.lc), col(cfg.Ic), g)
 
     def params(self) -> PendulumParams:
-        return PendulumParams(self.m, self.l, self.Ic, self.g)
+        return PendulumParams(self.m, self.lc, self.Ic, self.g)
 
 
 cft.register_robot(Pendulum)
@@ -95,7 +94,7 @@ cft.register_robot(Pendulum)
 # The registered robot's own methods evaluate the same compiled laws on numpy arrays of shape (..., N, d):
 
 # %%
-arm = Pendulum.from_config(PendulumConfig(m=[1.0], l=[0.5]), n_robots=2, g=9.8)
+arm = Pendulum.from_config(PendulumConfig(m=[1.0], lc=[0.5]), n_robots=2, g=9.8)
 q = np.array([[0.3], [math.pi / 2]])
 print("M(q) =", arm.inertia(q)[:, 0, 0], " g(q) =", arm.gravity(q)[:, 0])
 
@@ -103,12 +102,12 @@ print("M(q) =", arm.inertia(q)[:, 0, 0], " g(q) =", arm.gravity(q)[:, 0])
 # ## A one-joint scenario
 #
 # Everything in a scenario that has one value per joint must now have one value: the leaders (a sinusoid of
-# amplitude [0.8] rad), the formation offsets, the initial range. The disturbance table can stay out: its
-# default follows the number of joints (for d = 1, d(t) = −0.1 cos t). The network is 4 robots in one cluster,
-# built with `with_topology`.
+# amplitude [0.8] and frequency [0.5] rad/s), the formation offsets, the initial range. The disturbance table
+# can stay out: its default follows the number of joints (for d = 1, d(t) = −0.1 cos t). The network is
+# 4 robots in one cluster, built with `with_topology`.
 
 # %%
-topo = cft.Topology.from_edges(4, edges=[(1, 2, 1.0), (2, 3, 1.0), (3, 4, 1.0), (4, 1, 1.0)],
+topo = cft.Topology.from_edges(4, edges=[(1, 2, 1.0), (2, 3, 1.0), (3, 4, 1.0), (1, 4, 1.0)],
                                pinned={1: 1.0}, clusters=[[1, 2, 3, 4]], index_base=1)
 
 
@@ -116,14 +115,14 @@ def one_joint(model: str, true: dict, nominal: dict) -> Any:
     data = cft.load_scenario("paper").with_topology(topo).to_dict()
     data.pop("disturbance")
     data["robots"] = {"model": model, "g": 9.8, "true": true, "nominal": nominal}
-    data["leaders"] = [{"kind": "sinusoid", "amplitude": [0.8], "omega": [1.0]}]
+    data["leaders"] = [{"kind": "sinusoid", "amplitude": [0.8], "omega": [0.5]}]
     data["formation"]["offsets"] = [[0.15], [0.05], [-0.05], [-0.15]]
     data["initial"] = {"q": [-1.0, 1.0], "qd": [-0.2, 0.2]}
     data["simulation"].update(t_end=3.0)
     return cft.Scenario.from_dict(data)
 
 
-sc = one_joint("pendulum", {"m": [1.0, 1.1, 1.2, 1.3], "l": [0.5]}, {"m": [0.9], "l": [0.5]})
+sc = one_joint("pendulum", {"m": [1.0, 1.1, 1.2, 1.3], "lc": [0.5]}, {"m": [0.9], "lc": [0.5]})
 print("d =", sc.dof, "| disturbance:", sc.disturbance.amplitude, sc.disturbance.phase)
 res = cft.simulate(sc, seed=0)
 print("pendulum:", {k: res.summary()[k] for k in ("observer_time", "tracking_time", "final_max_abs_e")})

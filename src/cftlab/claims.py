@@ -1,4 +1,4 @@
-r"""The paper's claims (Figs. 5-11 and the text), measured: ``cftlab claims``, the README's claims table.
+r"""The paper's claims (Figs. 5-11 and the text), measured: ``cftlab claims``, the claims table of docs/claims.md.
 
 Each claim is measured in two regimes, the packaged ``paper`` scenario (the paper's gains) and
 ``paper-learning`` (designed gains, docs/model.md §6.7). Both run ``hfna`` and ``ft-no-compensation``,
@@ -120,7 +120,7 @@ def claims_table(seeds: Sequence[int] = (0, 1, 2, 3, 4), progress: bool = False)
 
 
 def markdown(rows: list[dict[str, str]]) -> str:
-    """The claims table as Markdown (README)."""
+    """The claims table as Markdown (docs/claims.md)."""
     lines = ["| claim | source | regime | measured | verdict |", "|---|---|---|---|---|"]
     for r in rows:
         cells = [r["claim"], r["figure"], f"`{r['regime']}`", r["measured"], f"**{r['verdict']}**"]

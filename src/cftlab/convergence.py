@@ -5,10 +5,10 @@ r"""Convergence evidence for one run: the same scenario and seed again with a ti
 (default 2). Both record on a fine grid (``record_every``, default 1 ms when it divides the step),
 so settling times resolve to it. It reports every headline metric of both runs, with their absolute
 and relative change, and the largest difference of :math:`e_i(t)` over the run. The criteria of the
-README ("Numerical trust") are checked: metrics change by < 1 % (or by less than :data:`ABS_FLOOR`), times by
+docs/numerics.md are checked: metrics change by < 1 % (or by less than :data:`ABS_FLOOR`), times by
 < 2 ms. A metric whose exact value is 0 (:data:`ZERO_METRICS`: the observer's final error, 0 once it has
 settled on leaders it models exactly) has no relative change to test: what is computed is a floor the
-method leaves (it scales as h² for rkc10, RK4 and Heun alike, README "Numerical trust"). It also passes when
+method leaves (it scales as h² for rkc10, RK4 and Heun alike, docs/numerics.md). It also passes when
 both runs put it below :data:`ZERO_FLOOR`, 0.1 % of the observer's settling tolerance; before the observer
 has settled (a short run) the ordinary rule applies.
 """

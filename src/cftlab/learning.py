@@ -1,4 +1,4 @@
-r"""Learning study: does the neural-adaptive compensation pay off, and where? (README "The paper's claims").
+r"""Learning study: does the neural-adaptive compensation pay off, and where? (docs/claims.md).
 
 A grid over the adaptation rate :math:`\alpha_1` and the robust gain :math:`\beta` of a scenario's HFNA
 controller, ``samples`` seeded initial draws per point, against ``ft-no-compensation`` (the same law without

@@ -172,7 +172,7 @@ def comparison_metrics(ds: xr.Dataset, band: float = 0.1, after: float = 5.0,
 
 
 def learning_metrics(ds: xr.Dataset, after: float = 5.0, window: float = 5.0) -> dict[str, Any]:
-    r"""The quantities behind the learning claims of Figs. 9-11 (``cftlab study learning``, README claims).
+    r"""The quantities behind the learning claims of Figs. 9-11 (``cftlab study learning``, docs/claims.md).
 
     * ``rms_error_after``: RMS of all :math:`e_i` over :math:`t\ge` ``after``;
     * ``peak_torque``: max :math:`|\tau|` over the whole run (transient included; on the recorded samples);

@@ -1,6 +1,6 @@
 """Registries of the part kinds a scenario can name: controllers, robots and leaders.
 
-The extension contract (README.md, "Writing your own part"): a new part is one Python file with a pydantic
+The extension contract (docs/howto/extending.md, "Writing your own part"): a new part is one Python file with a pydantic
 ``Config``, a NamedTuple of parameters and ``@cftlab.law`` functions; ``register_controller``,
 ``register_robot`` or ``register_leader`` makes its kind available to scenario files, ``cftlab run`` and
 ``cftlab.simulate``, and the engine compiles it into the kernel like the packaged parts.
