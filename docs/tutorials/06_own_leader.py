@@ -128,5 +128,10 @@ save(plots.fig5(res, times=[1.0, 2.5, 4.0]), "06_fig5")
 # %% [markdown]
 # ![Fig. 5 with cluster 1 following a figure eight](figures/06_fig5.png)
 #
+# The two leaders give the same trajectory to the last bit, since the python leader is tabulated at the
+# integrator's exact stage times. The observer settles later than with the circle (3.5 s against 0.42 s for
+# seed 0, by the 1e-2 tolerance on x̃, ṽ and ã). The eight's second harmonic has four times the circle's jerk;
+# that this is the cause is a guess, not a measurement.
+#
 # To use the kind from a scenario file, put these classes in a module that calls `cft.register_leader` and
 # name it in `plugins`, as in the [controller tutorial](04_own_controller.md).

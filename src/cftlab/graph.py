@@ -202,8 +202,7 @@ class Topology:
         """Verify the structural conditions of docs/model.md §2 and raise :class:`TopologyError` on the first failure.
 
         A graph that passed is remembered by its content (the last 16), so building the same network again (every
-        ``cft.simulate`` of a scenario, after ``cftlab run``'s own check) does not repeat the checks: 1.9 ms
-        for the paper's 10 robots, 7 ms at N = 10,000.
+        ``cft.simulate`` of a scenario, after ``cftlab run``'s own check) does not repeat the checks.
 
         In order: every robot in exactly one cluster, no empty cluster, no self-loop, the cluster
         graph is acyclic (Assumption 1, the clusters on a cycle are named), every robot reachable
