@@ -6,10 +6,10 @@
 # values and a time `t` (on to the end) or an `interval = [t0, t1]`. The kinds and their rules are in
 # [Faults and events](../howto/faults.md).
 #
-# This run is the paper's system for 3 s with three events:
+# This run is the paper's system for 5 s with three events, the first two after the robots have converged:
 #
-# - E1: the link 2 → 3 fails over [0.5, 1.5) s;
-# - E2: robot 5's joint 1 works at 50 % from 1 s;
+# - E1: the link 2 → 3 fails over [3, 4) s;
+# - E2: robot 5's joint 1 works at 50 % from 3.5 s;
 # - E3: sensor noise of 1 mrad and 10 mrad/s from the start.
 
 # %%
@@ -24,17 +24,17 @@ from cftlab import plots
 from cftlab.robustness import plot_robustness, robustness_study
 
 events = [
-    {"kind": "edge_drop", "edge": [2, 3], "interval": [0.5, 1.5]},
-    {"kind": "actuator", "robots": [5], "joints": [1], "effectiveness": 0.5, "t": 1.0},
+    {"kind": "edge_drop", "edge": [2, 3], "interval": [3.0, 4.0]},
+    {"kind": "actuator", "robots": [5], "joints": [1], "effectiveness": 0.5, "t": 3.5},
     {"kind": "sensor_noise", "sigma_q": 1e-3, "sigma_qd": 1e-2, "t": 0.0},
 ]
-data = cft.load_scenario("paper", ["simulation.t_end=3.0", 'simulation.integrator="rkc8"',
+data = cft.load_scenario("paper", ["simulation.t_end=5.0", 'simulation.integrator="rkc8"',
                                    "simulation.damping=4.0", "simulation.dt=2e-4"]).to_dict()
 data["events"] = events
 sc = cft.Scenario.from_dict(data)
 res = cft.simulate(sc, seed=0)
 for row in res.summary()["intervals"]:
-    print(row)
+    print({k: row[k] for k in ("t0", "t1", "changes", "max_abs_e_end", "resettle_time")})
 save(plots.events(res), "07_events")
 
 # %% [markdown]
@@ -58,13 +58,14 @@ except cft.errors.ScenarioError as exc:
 #
 # `robustness_study` (or `cftlab study robustness`) varies one factor at a time, from t = 0, on every robot and
 # link: delay, noise and packet loss. Every point is a seeded, paired, resumable sweep. Here the sweep is small:
-# the paper's controller, delays of 5 and 20 ms, 30 % packet loss, one seed, 2 s per run.
+# the paper's controller, delays of 5 and 20 ms, 30 % packet loss, one seed, 6 s per run (the metrics use the
+# window after 5 s).
 
 # %%
 study = robustness_study("paper", controllers=["hfna"], delay_ms=[5.0, 20.0], noise=[], loss=[0.3], samples=1,
-                         out=workdir("07_faults_robustness") / "robustness", t_end=2.0, progress=False)
+                         out=workdir("07_faults_robustness") / "robustness", t_end=6.0, progress=False)
 for row in study["table"]:
-    print(row)
+    print({k: row[k] for k in ("controller", "factor", "value", "final_max_abs_e", "rms_error_after", "chattering")})
 save(plot_robustness(study), "07_robustness")
 
 # %% [markdown]
