@@ -63,6 +63,8 @@ nav:
       - Your own leader: tutorials/06_own_leader.md
       - Faults and the robustness study: tutorials/07_faults_robustness.md
       - A sweep on a Dask cluster: tutorials/08_sweep_dask.md
+      - A URDF arm: tutorials/09_urdf_arm.md
+      - The fixed-time and learning studies: tutorials/10_studies.md
   - How-to guides:
       - howto/index.md
       - URDF arms: howto/urdf.md

@@ -305,9 +305,12 @@ def plot_study(study: dict[str, Any], out_png: str | Path | None = None):
     what = study.get("scenario", "")
     if study.get("changes"):
         what += " with " + ", ".join(study["changes"])
-    fig.suptitle(f"Fixed-time study of {what}: settling time vs initial magnitude ({study['samples']} samples per "
-                 f"point, {how})" if what else f"Fixed-time study: settling time vs initial magnitude "
-                 f"({study['samples']} samples per point, {how})", fontsize=11)
+    title = (f"Fixed-time study of {what}: settling time vs initial magnitude ({study['samples']} samples per "
+             f"point, {how})" if what else f"Fixed-time study: settling time vs initial magnitude "
+             f"({study['samples']} samples per point, {how})")
+    if len(fams) == 1:   # one panel: the title in three lines fits its width
+        title = title.replace(": settling time", ":\nsettling time", 1).replace(" (", "\n(", 1)
+    fig.suptitle(title, fontsize=11)
     if out_png is not None:
         fig.savefig(out_png, dpi=130)
     return fig
