@@ -145,7 +145,7 @@ for j in res.ds["axis"].values:
     res.ds["z"].sel(robot=1, axis=j).plot(ax=ax, label=f"z, joint {j}")
 ax.set_title("robot 1: the controller's state block z = ∫ s dt")
 ax.set_xlabel("time t (s)")
-ax.set_ylabel("z (rad s)")
+ax.set_ylabel("z (rad)")          # s is in rad/s, so its integral is in rad
 ax.legend()
 save(fig, "04_state_block")
 
