@@ -71,6 +71,7 @@ nav:
       - Faults and events: howto/faults.md
       - Writing your own part: howto/extending.md
       - Sweeps and studies: howto/sweeps.md
+      - Debugging a law uncompiled: debugging.md
   - The model:
       - The model as implemented: model.md
       - Where cftlab departs from the paper: departures.md

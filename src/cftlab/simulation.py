@@ -19,6 +19,7 @@ import numpy as np
 
 from .config import Scenario, load_scenario
 from .engine.assemble import SIGNALS
+from .engine.codegen import compile_seconds
 from .engine.tableau import RKC_DAMPING
 from .engine.tableau import n_steps as _n_steps
 from .errors import ConfigError, RuleError, ScenarioError
@@ -305,9 +306,11 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
 
     warm = threading.Thread(target=_warm_io, daemon=True)
     warm.start()
+    c_start = compile_seconds()   # kernel compile time is reported apart from the simulation's
     check_stab = _StabilityCheck(model, s) if (not s.adaptive and s.stability_check
                                                and model.layout.size <= STABILITY_CHECK_MAX) else None
     t0 = _time.perf_counter()
+    c0 = compile_seconds()
     k = 0
     status = "interrupted"
     stats = None
@@ -324,7 +327,7 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
             while ka < k1:   # the chunk in kernel calls of about 0.5 s while progress is shown
                 kb = min(k1, ka + pacer.steps) if pacer is not None else k1
                 fin = final and kb == k1
-                tic = _time.perf_counter()
+                tic, ctic = _time.perf_counter(), compile_seconds()
                 REC, RSIG, RLEAD, FAIL = model.run(X, ka, kb, s.dt, stride, fin, mode,
                                                    out=recs.out(model.n_records(ka, kb, stride, fin)))
                 first = -(-ka // stride)
@@ -341,7 +344,7 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
                     raise model.diverged(f * s.dt, X[b:b + 1], [seeds[b]])
                 recs.add(ts, REC, RSIG, RLEAD, REC.shape[0])
                 if pacer is not None:
-                    pacer.done(kb - ka, _time.perf_counter() - tic)
+                    pacer.done(kb - ka, _time.perf_counter() - tic - (compile_seconds() - ctic))   # not the compile
                     if kb < k1:
                         bar(kb * s.dt)
                 ka = kb
@@ -357,8 +360,9 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
         if not callable(progress):
             bar.close()
         if writer is not None:
-            writer.close(status, _time.perf_counter() - t0)
-    wall = _time.perf_counter() - t0
+            writer.close(status, _time.perf_counter() - t0 - (compile_seconds() - c0))
+    wall = _time.perf_counter() - t0 - (compile_seconds() - c0)
+    compile_s = compile_seconds() - c_start
     warm.join()
     if writer is not None:  # read lazily: the point of streaming is bounded memory
         return [Result.load(writer.path, lazy=True)]
@@ -366,6 +370,7 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
     out = []
     for b, seed in enumerate(seeds):
         ds = _dataset(model, sc, ts, rec[:, b], sig[:, b], lead, seed, wall, toml_text, draws[b], len(seeds))
+        ds.attrs["compile_time_s"] = float(compile_s)
         if stats is not None:
             ds.attrs.update(stats[b])
         if check_stab is not None and check_stab.worst is not None:
