@@ -129,17 +129,21 @@ def _where(fn: Any) -> tuple[Any, str]:
 def check_law(part: str, kind: str, name: str, fn: Any, extra: int = 0) -> None:
     """Refuse a law at registration, in one line naming the law, its file and line: not a ``@cft.law``, the
     wrong number of parameters, or a global name that is undefined or a plain Python function (numba cannot call
-    it from compiled code: it must be a ``@cft.law`` too)."""
+    it from compiled code: it must be a ``@cft.law`` too). With ``NUMBA_DISABLE_JIT=1`` every law is a plain
+    function, so only the signatures and the undefined names are checked."""
     import builtins
     import dis
     import inspect
     import types
 
+    import numba
+
     from .errors import ConfigError
 
+    jit_off = bool(numba.config.DISABLE_JIT)   # NUMBA_DISABLE_JIT=1 (docs/debugging.md): laws are plain functions
     py, where = _where(fn)
     label = f"{part} {kind!r}: law {name} = {getattr(py, '__qualname__', py)!r} ({where})"
-    if not hasattr(fn, "py_func"):
+    if not jit_off and not hasattr(fn, "py_func"):
         raise ConfigError(f"{label} is a plain Python function; decorate it with @cft.law")
     want = LAW_SIGNATURES.get(part, {}).get(name)
     if want is not None:
@@ -168,7 +172,9 @@ def check_law(part: str, kind: str, name: str, fn: Any, extra: int = 0) -> None:
                 if g not in glob and not hasattr(builtins, g):
                     raise ConfigError(f"{label}: name {g!r} is not defined ({at})")
                 val = glob.get(g)
-                if isinstance(val, types.FunctionType):
+                if isinstance(val, types.FunctionType) and jit_off:
+                    visit(val, label)
+                elif isinstance(val, types.FunctionType):
                     raise ConfigError(f"{label}: calls {g}, a plain Python function ({at}); numba cannot call it from "
                                       f"compiled code: decorate {g} with @cft.law")
                 if hasattr(val, "py_func"):
