@@ -32,6 +32,9 @@ def test_readme_python_tour_runs(tmp_path, monkeypatch):
     import matplotlib
 
     matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plt.close("all")   # the block draws into pyplot's current figure: not one another test left behind
     text = (ROOT / "README.md").read_text()
     block = text.split("### Python", 1)[1].split("```python", 1)[1].split("```", 1)[0]
     monkeypatch.chdir(tmp_path)
@@ -39,6 +42,7 @@ def test_readme_python_tour_runs(tmp_path, monkeypatch):
     exec(compile(block, "README.md", "exec"), ns)
     assert ns["sc4"].graph.n_robots == 4 and len(ns["runs"]) == 3
     assert (tmp_path / "run.nc").is_file()
+    plt.close("all")
 
 
 def test_every_benchmark_record_has_its_provenance():

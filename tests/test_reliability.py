@@ -93,7 +93,7 @@ CASES: list[tuple[str, list[str], int, str]] = [
     ("zero saturation", ["check", "paper", S, "actuator.saturation=0.0"], 2,
      "actuator.saturation = 0.0: Input should be greater than 0"),
     ("disturbance of wrong length", ["run", "paper", S, "disturbance.amplitude=[0.1]", "--out", "{out}"], 2,
-     "disturbance.amplitude: amplitude, omega and phase need 2 values each (one per joint), got 1, 2, 2"),
+     "disturbance.amplitude = [0.1]: expected d = 2 values (one per joint of robots.model = 'two_link')"),
     ("offsets missing", ["check", "paper", S, "formation.offsets=[[0.0, 0.0]]"], 2,
      "formation.offsets: 1 offsets given for graph.n_robots = 10; expected one offset per robot"),
     ("offset of wrong dimension", ["check", "paper", S, "formation.offsets.0=[0.0]"], 2,
@@ -338,7 +338,31 @@ B = "tests/test_bad_input.py"
 R = "tests/test_run_dir.py"
 A = f"{F}::test_result_attribute_problems_are_one_line"
 M = f"{F}::test_damaged_sweep_manifest_is_one_line"
+KC = "tests/test_kernel_cache.py"
 DEDICATED: list[tuple[str, str, str]] = [
+    ("kernel cache: code appended to a cached loop_*.py", "never executed (the module runs the source generated "
+     "in the process); the file is rewritten; one warning line", f"{KC}::test_a_tampered_cached_source_is_never_"
+     "executed_and_is_rewritten"),
+    ("kernel cache: a truncated numba entry (.nbi, .nbc)", "never unpickled; compiled again with one warning line; "
+     "the next process loads the new entry silently",
+     f"{KC}::test_a_damaged_numba_entry_is_never_unpickled_and_compiles_again[truncate]"),
+    ("kernel cache: random bytes in a numba entry", "the same",
+     f"{KC}::test_a_damaged_numba_entry_is_never_unpickled_and_compiles_again[random]"),
+    ("kernel cache: a valid pickle that runs code when loaded, put in place of an entry", "never unpickled (its "
+     "HMAC tag fails); compiled again with one warning line",
+     f"{KC}::test_a_damaged_numba_entry_is_never_unpickled_and_compiles_again[foreign]"),
+    ("kernel cache: entries written under another secret (CFTLAB_CACHE_SECRET)", "compiled again, one warning line",
+     f"{KC}::test_entries_written_under_another_secret_compile_again"),
+    ("kernel cache: the cache directory is under a file (or cannot be written)", "a temporary directory for the "
+     "process, one warning line naming the directory and CFTLAB_CACHE_DIR; the run completes",
+     f"{KC}::test_an_unusable_cache_directory_falls_back_to_a_temporary_one"),
+    ("kernel cache: a docstring, comment or unrelated function edited next to a law", "same key: nothing recompiles; "
+     "an edit to the law or a constant it reads changes the key",
+     f"{KC}::test_key_ignores_docstrings_comments_and_unrelated_code_and_follows_called_code"),
+    ("kernel cache: a helper module a law imports is edited", "the key changes (no stale kernel)",
+     f"{KC}::test_key_follows_a_helper_module_the_law_imports"),
+    ("URDF: a mimic joint whose master is actuated", "one line naming both joints and the way out (lock the master); "
+     "it was welded at angle 0", "tests/test_urdf.py::test_a_mimic_of_an_actuated_joint_is_an_error"),
     ("result naming a python leader: summary, animate, figures --no-fig11 with CFTLAB_ALLOW_PYTHON=1",
      "exit 0, the module (which records its import) is never imported; Fig. 11 without the opt-in: exit 2 naming "
      "the module; with it: says which module it imports",
@@ -579,8 +603,8 @@ def _table() -> str:
              "warning; two sweeps into one directory: the second is refused. A URDF that is not XML: one line "
              "(yourdfpy's log lines are not printed). A `--stream` run whose recorded "
              "signals alone exceed the free disk is refused up front (a lower bound: the recorded state is not "
-             "counted). Not done here (files of other owners): URDF mimic joints of an actuated master, the kernel "
-             "cache.",
+             "counted). The kernel cache is data too: its `.py` files are never executed and numba's entries carry an "
+             "HMAC tag checked before unpickling (docs/design.md).",
              "", f"{len(rows)} cases.", "", "| # | case | command | promised outcome | test |", "|---|---|---|---|---|"]
     for k, (desc, cmd, outcome, node) in enumerate(rows, 1):
         lines.append(f"| {k} | {_cell(desc)} | {('`' + _cell(cmd) + '`') if cmd else ''} | {_cell(outcome)} | "

@@ -507,3 +507,13 @@ def test_link_with_two_parents_is_an_error(tmp_path):
     extra = f'<joint name="j2" type="revolute"><parent link="base"/><child link="l2"/>{LIMIT}</joint>'
     e = rule_error(write(tmp_path, small_urdf(extra=extra)), ["j0", "j1"])
     assert e.key == "urdf" and "child of two joints" in e.message, e.message
+
+
+def test_a_mimic_of_an_actuated_joint_is_an_error():
+    """Finger 2 mimics finger 1: with finger 1 actuated, finger 2 would have been welded at 0 (its master's
+    locked value), a silently wrong arm; it is refused with the rule and the way out."""
+    with pytest.raises(RuleError) as ei:
+        cft.robots.from_urdf(PANDA, [*PANDA_JOINTS, "panda_finger_joint1"])
+    assert ei.value.key == "joints"
+    assert ("joint 'panda_finger_joint2' mimics the actuated joint 'panda_finger_joint1'" in ei.value.message
+            and "lock 'panda_finger_joint1'" in ei.value.message)

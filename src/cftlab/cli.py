@@ -69,6 +69,8 @@ def _fmt(v: Any) -> str:
 def _summary_table(summary: dict[str, Any], title: str):
     from rich.table import Table
 
+    u = summary.get("joint_unit", "rad")   # rad, m (prismatic joints) or "rad, m"
+    force = {"rad": "N·m", "m": "N"}.get(u, "N·m, N")
     rows = [
         ("observer settled (max|x~|,|v~|,|a~| < tol)", "observer_time", "s"),
         ("  position estimate |x~| < tol", "observer_time_x", "s"),
@@ -76,16 +78,17 @@ def _summary_table(summary: dict[str, Any], title: str):
         ("  acceleration estimate |a~| < tol", "observer_time_a", "s"),
         ("observer tolerance", "observer_tol", ""),
         ("all |e_i| within ±band from", "tracking_time", "s"),
-        ("  band", "tracking_band", "rad"),
+        ("  band", "tracking_band", u),
         ("all |e_i| within ±fine band from", "tracking_time_fine", "s"),
-        ("  fine band", "tracking_band_fine", "rad"),
+        ("  fine band", "tracking_band_fine", u),
         ("settled (all |e_i| within ±band until the end)", "settled", ""),
-        ("final max |e_i|", "final_max_abs_e", "rad"),
-        ("final max |ė_i|", "final_max_abs_ed", "rad/s"),
-        ("peak |τ|", "peak_abs_tau", "N·m"),
-        (f"peak |τ| after t = {summary.get('after', 5.0):g} s", "peak_abs_tau_after", "N·m"),
+        ("final max |e_i|", "final_max_abs_e", u),
+        ("final max |ė_i|", "final_max_abs_ed", ", ".join(f"{x}/s" for x in u.split(", "))),
+        ("peak |τ|", "peak_abs_tau", force),
+        (f"peak |τ| after t = {summary.get('after', 5.0):g} s", "peak_abs_tau_after", force),
         ("final max ϖ̂_i", "final_varpi_max", ""),
         ("simulation wall time", "wall_time_s", "s"),
+        ("kernel compile time (not in the wall time)", "compile_time_s", "s"),
         ("steps accepted / rejected", "steps", ""),
         ("step size min / max", "step_range", "s"),
         ("right-hand side evaluations", "rhs_evaluations", ""),
@@ -1167,7 +1170,7 @@ def converge(scenario: ScenarioArg = "paper",
 
 @app.command()
 def claims(seeds: Annotated[str, typer.Option(help="Seeds, e.g. 0-4 or 1,4,7.")] = "0-4",
-           markdown: Annotated[bool, typer.Option(help="Print the table as Markdown (README).")] = False,
+           markdown: Annotated[bool, typer.Option(help="Print the table as Markdown (docs/claims.md).")] = False,
            progress: Annotated[bool, typer.Option(help="Show progress bars.")] = False) -> None:
     """Measure the paper's claims (Figs. 5-11, text) in the paper and paper-learning regimes."""
     from rich.table import Table

@@ -125,8 +125,12 @@ class Result:
                "integrator": self.ds.attrs.get("integrator"), "dt": dt,
                "n_robots": int(self.ds.sizes["robot"]), "status": self.ds.attrs.get("status")}
         out.update(summary(self.ds, **kwargs))
-        if "wall_time_s" in self.ds.attrs:
-            out["wall_time_s"] = float(self.ds.attrs["wall_time_s"])
+        for k in ("wall_time_s", "compile_time_s"):   # the simulation's own time, and the kernel's compile apart
+            if k in self.ds.attrs:
+                out[k] = float(self.ds.attrs[k])
+        from .plots import joint_units
+
+        out["joint_unit"] = ", ".join(dict.fromkeys(joint_units(self)))
         for k in INTEGRATION_ATTRS:  # adaptive step statistics, or the fixed step's stability check
             if k in self.ds.attrs:
                 v = self.ds.attrs[k]

@@ -365,7 +365,7 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
     compile_s = compile_seconds() - c_start
     warm.join()
     if writer is not None:  # read lazily: the point of streaming is bounded memory
-        return [Result.load(writer.path, lazy=True)]
+        return [Result.load(writer.path, lazy=True, verify=False)]   # just written and sealed by this process
     ts, rec, sig, lead = recs.view()
     out = []
     for b, seed in enumerate(seeds):

@@ -46,8 +46,8 @@ from .tableau import (
 __all__ = ["ADAPTIVE_STATE", "ROBOTS_MODE_MIN", "SIGNALS", "StateLayout", "System"]
 
 ROBOTS_MODE_MIN = 100    # single samples of at least this many robots split their robots over threads (chunks of
-                         # steps, measured against serial on 2 cores: N = 100 1.35-1.5x, N = 300 1.8x,
-                         # N = 1000 1.9x, N = 10,000 2.0x; the paper's 10 robots are one block: 0.4x)
+                         # steps): from about this size the threads beat serial on 2 cores; the paper's 10 robots
+                         # are one block, which threads only slow down (CHANGELOG.md)
 ROBOTS_CHUNK_WORK = 20_000   # robots mode: steps per chunk ~ this / N (about 2 ms of work per chunk) ...
 ROBOTS_CHUNK_STEPS = (10, 50)   # ... within these bounds ...
 ROBOTS_CHUNK_BYTES = 64 << 20   # ... and within this much memory for a chunk's observer stage states
@@ -580,7 +580,7 @@ _FEATURE_SCRATCH = ("\nFB = stack_array(@NFB@, LANES)\nft = stack_array(@NFB@, 0
 def _expand(text: str, name: str, body: str, optional: bool = False) -> str:
     """Replace every line ``<indent>@name@`` by ``body`` indented to the same column (a tag not alone on its
     line stays). A missing tag is an error unless ``optional``: a piece that lost its tag would otherwise drop
-    the code meant for it without a word. String search rather than a multi-line regex (10x faster)."""
+    the code meant for it without a word. String search rather than a multi-line regex, which was slower."""
     tag = f"@{name}@"
     j = text.find(tag)
     if j < 0:
@@ -607,8 +607,8 @@ def _expand(text: str, name: str, body: str, optional: bool = False) -> str:
 
 def _compile_message(exc: Exception) -> str:
     """One line from a numba error raised while a kernel compiles: the first user source line it names (not
-    numba's, not the generated kernel's) and numba's first specific complaint."""
-    text = str(exc)
+    numba's, not the generated kernel's) and numba's first specific complaint (numba's terminal colours removed)."""
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(exc))
     lines = text.splitlines()
     what = next((ln.strip() for ln in lines if ln.strip() and not ln.strip().startswith("Failed in")), "").rstrip(":")
     where = ""
@@ -620,7 +620,7 @@ def _compile_message(exc: Exception) -> str:
             where = f" at {m.group(1)}:{m.group(2)} ({src.split('  #')[0].strip()})"
             break
     return (f"the closed loop's kernel does not compile{where}: {what}. A law must be numba-compilable and must not "
-            "allocate arrays: it writes into the arrays it is given (docs/design.md)")
+            "allocate arrays: it writes into the arrays it is given (docs/howto/extending.md)")
 
 
 def _compiles(method: Any) -> Any:

@@ -12,7 +12,7 @@ robot) lives in one file that holds
   these laws; :func:`law` asks numba to inline them at the IR level, so the hot loop is one compiled
   function with no calls (and no array reference counting) per robot.
 
-See ``docs/model.md`` for the equations and ``docs/design.md`` for the extension contract.
+See ``docs/model.md`` for the equations and ``docs/howto/extending.md`` for the extension contract.
 """
 
 from __future__ import annotations

@@ -16,9 +16,9 @@ depend on any robot; robot i's local layer depends only on its own states and it
 A linear solve is then one dense LU of the observer block and one small solve per robot, by block forward
 substitution. The method is :data:`cftlab.engine.tableau.LINEARLY_IMPLICIT` ``["ros34pw2"]`` (order 3(2),
 L-stable). A W-method keeps its order with an approximate Jacobian, so W is kept for :data:`REUSE`
-accepted steps and rebuilt at once after a rejection and at every record time (measured on a magnitude-10⁴
-study sample over 1.5 s at rtol 1e-4: 1.3x faster than rebuilding every step, the same error against
-rtol 1e-6). Steps land exactly on the record times (no interpolation). The stepping loop is Python and
+accepted steps and rebuilt at once after a rejection and at every record time (faster than rebuilding every
+step for the same error; CHANGELOG.md has the measurement). Steps land exactly on the record times (no
+interpolation). The stepping loop is Python and
 every evaluation is the compiled closed loop; it suits the small networks of studies (the observer block is
 factored densely: at most :data:`MAX_OBSERVER` entries).
 """
@@ -63,9 +63,8 @@ class _W:
         step sees; the method then damped that component without the error estimate noticing, and a settled
         observer's error jumped from 1e-4 to 1.3e-2 in one step (an observer-family study sample at 10^-2).
         The robots' rows keep tangents, also in the observer columns (a second set of evaluations): their
-        stiff term is the smooth tanh layer, narrower than a step's increment, which a secant flattens
-        (measured on a 100x thinner layer: 25,675 steps with secants everywhere, 15,096 with secants in the
-        observer columns' robot rows too, 989 with tangents).
+        stiff term is the smooth tanh layer, narrower than a step's increment, which a secant flattens (on a
+        much thinner layer secants took over ten times the steps of tangents; CHANGELOG.md).
         """
         ox, idx = self.ox, self.idx
         no = ox.size

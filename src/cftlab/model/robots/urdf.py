@@ -60,7 +60,7 @@ ERD_PREFIX = "example-robot-data:"
 
 def resolve_path(path: str | Path) -> Path:
     """The file a URDF reference names: a path, or ``example-robot-data:<robot>/urdf/<file>.urdf`` for the
-    files of the ``example-robot-data`` package (a dependency of cftlab)."""
+    files of the ``example-robot-data`` package (the ``arms`` extra)."""
     s = str(path)
     if s.startswith(ERD_PREFIX):
         return _erd_root() / "robots" / s[len(ERD_PREFIX):]
@@ -73,8 +73,9 @@ def _erd_root() -> Path:
 
     try:
         return Path(str(im.distribution("example-robot-data").locate_file("cmeel.prefix/share/example-robot-data")))
-    except im.PackageNotFoundError:  # pragma: no cover - it is a dependency
-        raise RuleError("urdf", "example-robot-data is not installed (pip install example-robot-data)") from None
+    except im.PackageNotFoundError:
+        raise RuleError("urdf", 'example-robot-data is not installed; install the arms extra: '
+                        'pip install "cftlab[arms]"') from None
 
 
 class UrdfConfig(Config):
@@ -302,6 +303,10 @@ def parse_urdf(path: str | Path, joints: list[str] | tuple[str, ...] | None = No
                 val = float(locked.get(j.name, 0.0))
                 if j.mimic is not None:
                     ref = j.mimic.joint
+                    if ref in sel:   # welding it at the master's locked value (0) would be silently wrong
+                        raise RuleError("joints", f"= {sel}: joint {j.name!r} mimics the actuated joint {ref!r}, "
+                                        "and a mimic of an actuated joint is not modelled; lock "
+                                        f"{ref!r} (locked = {{{ref!r} = value}}) or leave it out of the arm")
                     val = float(j.mimic.multiplier or 1.0) * float(locked.get(ref, 0.0)) + float(j.mimic.offset or 0.0)
                 body_of[j.child], T_of[j.child] = b, T @ To @ _motion(j.type, ax, val)
             stack.append(j.child)
