@@ -438,7 +438,8 @@ def case_simulate(scenario: str, plugin_dir: str | None) -> dict[str, Any]:
             return cft.simulate(scenario, t_end=T_END, progress=False)
     r = _first_minus_warm(call)
     res = r.pop("first")
-    r["compile_time_s"] = float(res.ds.attrs["compile_time_s"])
+    if "compile_time_s" in res.ds.attrs:   # engines before issue 26 did not report it (a side-by-side run)
+        r["compile_time_s"] = float(res.ds.attrs["compile_time_s"])
     r["controller"] = str(res.ds.attrs.get("controller", ""))
     r["cache_files"] = sum(1 for p in Path(os.environ["CFTLAB_CACHE_DIR"]).rglob("*") if p.is_file())
     return r

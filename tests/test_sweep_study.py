@@ -56,6 +56,11 @@ def test_sweep_reproducible_and_rerun(short, tmp_path):
     ds = xr.open_dataset(tmp_path / "a" / "sweep.nc")
     assert ds.sizes["sample"] == 6 and list(ds["seed"].values[:3]) == sample_seeds(7, 3)
     ds.close()
+    # sweep.nc and every sample file carry a checksum of their content, as a result file does
+    from cftlab.results import verify_file
+
+    files = sorted((tmp_path / "a").rglob("*.nc"))
+    assert tmp_path / "a" / "sweep.nc" in files and all(verify_file(f) for f in files)
     # a single sample rerun alone matches its row (it ran batched with another seed)
     one = rerun(tmp_path / "a", 4).summary()
     row = ra[4]

@@ -211,6 +211,15 @@ def write_study(res: dict[str, Any], out: Path, stem: str, plot: Callable[[dict[
     _atomic_write(out / f"{stem}.pdf", lambda p: fig.savefig(p, format="pdf"))
 
 
+def _write_sealed(ds: Any, path: Path) -> None:
+    """Write ``ds`` to ``path`` as NetCDF with its ``checksum`` attribute (cftlab.results.seal_file), as a result
+    file is: ``summary`` of a sample file then verifies it instead of warning."""
+    from .results import seal_file
+
+    ds.to_netcdf(path, engine="netcdf4")
+    seal_file(path)
+
+
 def _sample_path(out: Path, idx: int, failed: bool = False, metrics: bool = False) -> Path:
     return out / "samples" / (f"{idx:06d}.failed.json" if failed else f"{idx:06d}.json" if metrics else
                               f"{idx:06d}.nc")
@@ -361,7 +370,7 @@ def _run_locked(out: Path, plan: SweepPlan, client: Any, workers: int, progress:
                 _atomic_write(_sample_path(out, idx, metrics=True),
                               lambda p, m=payload: p.write_text(json.dumps(m)))
             elif status == "ok":
-                _atomic_write(_sample_path(out, idx), lambda p, ds=payload: ds.to_netcdf(p, engine="netcdf4"))
+                _atomic_write(_sample_path(out, idx), lambda p, ds=payload: _write_sealed(ds, p))
             else:
                 _atomic_write(_sample_path(out, idx, True),
                               lambda p, m=payload: p.write_text(json.dumps({"error": m})))
@@ -484,7 +493,7 @@ def _write_tables(out: Path, plan: SweepPlan) -> None:
         combined.attrs.update({"format": "cftlab-sweep-result/1", "sweep_seed": plan.seed,
                                "samples_per_point": plan.samples, "grid": json.dumps(plan.grid),
                                "base_scenario_toml": plan.scenario_toml})
-        _atomic_write(out / "sweep.nc", lambda p: combined.to_netcdf(p, engine="netcdf4"))
+        _atomic_write(out / "sweep.nc", lambda p: _write_sealed(combined, p))
 
 
 SCHEMES = ("tcp", "tls", "ucx", "inproc", "ws", "wss")
