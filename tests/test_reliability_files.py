@@ -414,21 +414,10 @@ def test_a_bug_is_one_line_in_the_script(tmp_path):
 
 # ------------------------------------------------------------------------------------------ models
 def test_check_refuses_a_singular_mass_matrix(tmp_path):
-    from .test_urdf_scenarios import _arm
+    from .test_urdf_scenarios import _arm, check_args
 
     path = _arm(tmp_path, '<mass value="1.0"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>')
-    sets = []
-    for which in ("true", "nominal"):
-        sets += ["--set", f'robots.{which}.urdf="{path}"', "--set", f"robots.{which}.joints=['j1', 'j2']",
-                 "--set", f"robots.{which}.locked={{}}"]
-    args = ["check", "panda", "--set", "robots.nominal.mass_scale=[0.8]", *sets,
-            "--set", "leaders.0.amplitude=[0.3, 0.3]", "--set", "leaders.0.omega=[0.5, 0.5]",
-            "--set", "leaders.0.phase=[0.0, 1.0]", "--set", "leaders.0.offset=[0.0, 0.0]",
-            "--set", "leaders.1.amplitude=[0.3, 0.3]", "--set", "leaders.1.omega=[0.5, 0.5]",
-            "--set", "leaders.1.phase=[0.0, 1.0]", "--set", "leaders.1.offset=[0.0, 0.0]",
-            "--set", f"formation.offsets={[[0.0, 0.0]] * 6}", "--set", "initial.q_center=[0.0, 0.0]",
-            "--set", "disturbance.amplitude=[-0.1, -0.1]", "--set", "disturbance.omega=[1.0, 1.0]",
-            "--set", "disturbance.phase=[0.0, 0.0]"]
+    args = check_args(path)
     r = cli(args, cwd=tmp_path)
     assert r.code == 2, r.text
     line = r.one_line_error()

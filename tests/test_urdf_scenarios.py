@@ -111,7 +111,8 @@ def _arm(tmp_path, link2_inertial: str | None, limit: bool = True) -> str:
     return str(p)
 
 
-def _check(path: str):
+def check_args(path: str) -> list[str]:
+    """``cftlab check panda`` with both robot models replaced by the two-joint URDF at ``path``."""
     sets = []
     for which in ("true", "nominal"):
         sets += ["--set", f'robots.{which}.urdf="{path}"', "--set", f"robots.{which}.joints=['j1', 'j2']",
@@ -124,7 +125,11 @@ def _check(path: str):
             "--set", f"formation.offsets={[[0.0, 0.0]] * 6}", "--set", "initial.q_center=[0.0, 0.0]",
             "--set", "disturbance.amplitude=[-0.1, -0.1]", "--set", "disturbance.omega=[1.0, 1.0]",
             "--set", "disturbance.phase=[0.0, 0.0]"]
-    return cli(args)
+    return args
+
+
+def _check(path: str):
+    return cli(check_args(path))
 
 
 def test_check_accepts_a_good_two_joint_urdf(tmp_path):

@@ -211,7 +211,8 @@ def _tag(name: str, body: bytes) -> bytes:
     return hmac.new(_secret(), name.encode() + b"\0" + body, hashlib.sha256).digest()
 
 
-def _signed_file_class() -> type:
+@cache
+def _signed_class() -> type:
     """numba's cache file with tagged entries (made on first use: importing numba's caching is not free)."""
     from numba.core.caching import IndexDataCacheFile
 
@@ -262,11 +263,6 @@ def _signed_file_class() -> type:
             self._write(self._data_path(name), self._dump(data))
 
     return SignedCacheFile
-
-
-@cache
-def _signed_class() -> type:
-    return _signed_file_class()
 
 
 def _sign_dispatchers(module: ModuleType) -> None:
@@ -358,11 +354,6 @@ def _monitor() -> _CompileMonitor:
 def compile_seconds() -> float:
     """Seconds this process has spent compiling kernels so far (their entry points, as numba timed them)."""
     return 0.0 if _MONITOR is None else _MONITOR.total
-
-
-def compile_notice(enabled: bool) -> None:
-    """Print (the default) or not the compile notice; the time is counted either way."""
-    _monitor().quiet = not enabled
 
 
 # ---------------------------------------------------------------------------------------------------- loading
