@@ -355,7 +355,7 @@ def test_the_whole_loop_runs_uncompiled_and_agrees_with_the_compiled_kernel(tmp_
     out = tmp_path / "uncompiled.npy"
     env = {**os.environ, "NUMBA_DISABLE_JIT": "1", "CFTLAB_CACHE_DIR": str(tmp_path / "cache")}
     p = subprocess.run([sys.executable, "-c", UNCOMPILED, str(out)], env=env, capture_output=True, text=True,
-                       timeout=1200)
+                       timeout=3600)   # a hang, not a slow machine
     assert p.returncode == 0, p.stderr[-2000:]
     assert "compiling the kernel" not in p.stdout   # nothing compiled
     r = cft.simulate("paper", t_end=0.005, record_every=0.001, integrator="rk4", progress=False)

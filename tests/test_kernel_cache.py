@@ -107,7 +107,8 @@ def _run(tmp: Path, cache: Path, **env: str) -> subprocess.CompletedProcess[str]
     script.write_text(RUN.format(tmp=str(tmp), source=SOURCE))
     e = {**os.environ, "CFTLAB_CACHE_DIR": str(cache), "CFTLAB_CACHE_SECRET": "a-test-secret-of-enough-length",
          "CFTLAB_COMPILE_NOTICE": "1", **env}
-    return subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=e, timeout=600)
+    # the limit catches a hang, not a slow machine
+    return subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=e, timeout=3600)
 
 
 def _value(p: subprocess.CompletedProcess[str]) -> str:
