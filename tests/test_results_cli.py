@@ -30,8 +30,10 @@ def test_result_contents(short_run, paper):
     assert a["status"] == "complete" and a["last_time"] == pytest.approx(0.3)
     # the stored scenario is the resolved one (with the t_end override)
     assert short_run.scenario.simulation.t_end == pytest.approx(0.3)
-    # by value: a plugin registered by another test rebuilds the schema, and its classes with it
-    assert short_run.scenario.controller.model_dump() == paper.controller.model_dump()
+    # by value, on the packaged tables: a plugin registered by another test rebuilds the schema (new classes) and
+    # adds its own controller sub-table with its defaults
+    stored, packaged = short_run.scenario.controller.model_dump(), paper.controller.model_dump()
+    assert {k: stored[k] for k in packaged} == packaged
     # e = q - r - x0(own leader), by hand for robot 5 (cluster 2); records are float32 (e is computed in
     # double precision in the kernel, then rounded, so it agrees with the rounded parts to float32 ulps of |q|)
     i = 4
