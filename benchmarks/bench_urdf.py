@@ -31,25 +31,6 @@ PANDA = "example-robot-data:panda_description/urdf/panda.urdf"
 UR5 = "example-robot-data:ur_description/urdf/ur5_robot.urdf"
 PANDA_JOINTS = [f"panda_joint{k}" for k in range(1, 8)]
 
-_LOOP = '''
-import numba as nb
-
-
-@nb.njit(cache=True, nogil=True, error_model="numpy")
-def mass_bias(P, Q, QD, M, H, C, F):
-    for r in range(Q.shape[0]):
-        @FEATURES@
-        mass(P, 0, Q[r], M[r]@F@)
-        @BIAS@
-'''
-_BIAS_LAW = "bias(P, 0, Q[r], QD[r], H[r]@F@)"
-_BIAS_CORIOLIS = """coriolis(P, 0, Q[r], QD[r], C[r]@F@)
-gravity(P, 0, Q[r], H[r]@F@)
-for k in range(Q.shape[1]):
-    acc = H[r, k]
-    for j in range(Q.shape[1]):
-        acc += C[r, k, j] * QD[r, j]
-    H[r, k] = acc"""
 
 
 def _times(fn, repeat: int) -> list[float]:
@@ -62,22 +43,11 @@ def _times(fn, repeat: int) -> list[float]:
 
 
 def _compiled_eval(robot, S: int, repeat: int, seed: int = 0) -> tuple[list[float], np.ndarray, np.ndarray]:
-    """Seconds per evaluation of M + bias in the compiled loop (list over repeats), and the states used."""
-    import textwrap
-
-    from cftlab.engine.codegen import load_module
-
+    """Seconds per evaluation of M + bias by the laws the loop calls (list over repeats), and the states used."""
     d = robot.dof
     rng = np.random.default_rng(seed)
     Q, QD = rng.uniform(-2, 2, (S, d)), rng.uniform(-2, 2, (S, d))
-    laws = type(robot).laws
-    body = _BIAS_LAW if "bias" in laws else _BIAS_CORIOLIS
-    src = _LOOP.replace("        @BIAS@", textwrap.indent(body, " " * 8))
-    nf = robot.n_features   # a robot's features law (its trigonometry), evaluated per state as the engine does
-    src = src.replace("@FEATURES@", "features(Q[r], 0, 1, F)" if nf else "pass")
-    src = src.replace("@F@", ", F[:, 0]" if nf else "")
-    ns = {k: v for k, v in laws.items() if k in ("mass", "bias", "coriolis", "gravity", "features")}
-    mod = load_module(f"bench_dyn_{robot.kind}", src, ns)
+    mod = robot._terms_kernel   # engine/evals.py composed with the robot's laws (features per state, as the loop)
     M, H, C = np.zeros((S, d, d)), np.zeros((S, d)), np.zeros((S, d, d))
     P = robot.params()
     F = np.zeros((max(robot.n_features, 1), 1))

@@ -193,10 +193,11 @@ def test_large_network_robot_mode_equals_serial():
 
 
 def test_kernel_is_cached_on_disk_and_names_its_laws():
+    from cftlab.model.local import hfna
+
     model = cft.load_scenario("paper").build()
-    src = model.kernel_source()
-    assert "ctrl_law = cftlab.model.local.hfna.control" in src
-    path = model.kernel.__file__
+    assert model.namespace()["ctrl_law"] is hfna.control
+    path = model.kernel.__cache_dir__
     assert path.startswith(str(cft.engine.codegen.cache_dir()))
     # the same configuration in another process loads, not compiles (numba index next to the file)
     import subprocess
@@ -365,10 +366,27 @@ def test_the_whole_loop_runs_uncompiled_and_agrees_with_the_compiled_kernel(tmp_
     np.testing.assert_array_equal(got, ref)
 
 
-def test_a_template_tag_that_is_missing_is_an_error_not_dropped_code():
-    from cftlab.engine.assemble import _expand
+def test_a_flag_that_is_off_prunes_its_branch_before_anything_in_it_is_compiled():
+    """The loop's configuration is globals of real code: a branch on a flag that is off is removed before typing,
+    so a law bound there (here one numba cannot compile) is never compiled; a name the module does not define is
+    refused (a typo would otherwise bind nothing)."""
+    import numba as nb
 
-    assert _expand("a\n    @X@\nb", "X", "y = 1\nz = 2") == "a\n    y = 1\n    z = 2\nb"
-    with pytest.raises(RuntimeError, match="no line @Y@"):
-        _expand("a\n    @X@\nb", "Y", "pass")
-    assert _expand("a", "Y", "pass", optional=True) == "a"
+    from cftlab.engine import compose, evals
+    from cftlab.model.robots import two_link
+
+    @nb.njit(inline="always")
+    def broken(P, i, q, qd, h, f):
+        return undefined_name   # noqa: F821 (cannot compile)
+
+    laws = two_link.TwoLinkArm.engine_laws()
+    ns = {"HAS_BIAS": False, "NF": 4, "mass": laws["mass"], "coriolis": laws["coriolis"], "gravity": laws["gravity"],
+          "features": laws["features"], "bias": broken}
+    mod = compose.compose(evals, ns, "test_pruned")
+    arm = cft.load_scenario("paper").build().plant
+    q = np.random.default_rng(0).normal(size=(1, arm.n_robots, 2))
+    M, C, G = (np.zeros((1, arm.n_robots, 2, 2)), np.zeros((1, arm.n_robots, 2, 2)), np.zeros((1, arm.n_robots, 2)))
+    mod.eval_terms(arm.params(), q, q, M, C, G, np.zeros((4, arm.n_robots)))
+    np.testing.assert_array_equal(M, arm.inertia(q))
+    with pytest.raises(KeyError, match="no global 'HAS_BIASES'"):
+        compose.compose(evals, {"HAS_BIASES": True}, "test_pruned")

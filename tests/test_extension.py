@@ -63,7 +63,7 @@ def test_user_controller_runs_compiled_through_simulate():
     res = cft.simulate(sc, seed=0, progress=False)
     ds = res.ds
     assert "z" in ds and ds["z"].dims == ("time", "robot", "axis")
-    assert "ctrl_law = tests.test_extension.pid_law" in sc.build().kernel_source()
+    assert sc.build().namespace()["ctrl_law"] is pid_law   # the loop calls the user's law
     # computed torque on the nominal model: converges, and the state block integrates e_hat
     e0, e1 = float(np.abs(ds["e"].isel(time=0)).max()), float(np.abs(ds["e"].isel(time=-1)).max())
     assert e1 < 0.05 * e0  # the formation error shrinks twenty-fold

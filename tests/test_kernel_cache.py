@@ -1,7 +1,9 @@
-"""The kernel cache (engine/codegen.py): a key that covers exactly the code a kernel reaches, entries that are
-checked before use and never executed, a fallback for an unusable directory, and a visible compile.
+"""The kernel cache (engine/codegen.py, engine/compose.py): a key that covers exactly the code a kernel reaches,
+one cache per configuration, entries that are checked before use and never executed, a fallback for an unusable
+directory, and a visible compile.
 
-Each test uses a one-function kernel in its own cache directory and a fresh process where the on-disk state
+Each test composes a one-function module (real code with a placeholder law, like engine/loop.py) in its own
+cache directory and a fresh process where the on-disk state
 matters, so that nothing here depends on the suite's shared cache or takes a paper kernel's compile.
 """
 
@@ -17,11 +19,14 @@ import pytest
 
 from cftlab.engine.codegen import code_digest
 
-SOURCE = textwrap.dedent('''\
-    import numba as nb
+TEMPLATE = textwrap.dedent('''\
+    from cftlab.engine.compose import entry, unbound
 
-    @nb.njit(cache=True)
-    def entry(x):
+    law = unbound
+
+
+    @entry()
+    def entry_point(x):
         return law(x) + 1.0
 ''')
 
@@ -90,21 +95,22 @@ def test_digest_is_deterministic_in_process() -> None:
 RUN = textwrap.dedent('''\
     import sys
     sys.path.insert(0, {tmp!r})
-    import numba as nb
-    from cftlab.engine.codegen import load_module, compile_seconds
-    import lawmod_k
-    m = load_module("t", {source!r}, {{"law": lawmod_k.law}}, label="a test kernel")
-    print("value", m.entry(1.5))
+    from cftlab.engine.codegen import compile_seconds
+    from cftlab.engine.compose import compose
+    import lawmod_k, tmod_k
+    m = compose(tmod_k, {{"law": lawmod_k.law}}, "t", label="a test kernel")
+    print("value", m.entry_point(1.5))
     print("compile_s", compile_seconds())
-    print("file", m.__file__)
+    print("dir", m.__cache_dir__)
 ''')
 
 
-def _run(tmp: Path, cache: Path, **env: str) -> subprocess.CompletedProcess[str]:
+def _run(tmp: Path, cache: Path, scale: str = "2.0", **env: str) -> subprocess.CompletedProcess[str]:
     (tmp / "lawmod_k.py").write_text("import numba as nb\n\n@nb.njit(inline='always')\ndef law(x):\n"
-                                     "    return 2.0 * x\n")
+                                     f"    return {scale} * x\n")
+    (tmp / "tmod_k.py").write_text(TEMPLATE)
     script = tmp / "run_kernel.py"
-    script.write_text(RUN.format(tmp=str(tmp), source=SOURCE))
+    script.write_text(RUN.format(tmp=str(tmp)))
     e = {**os.environ, "CFTLAB_CACHE_DIR": str(cache), "CFTLAB_CACHE_SECRET": "a-test-secret-of-enough-length",
          "CFTLAB_COMPILE_NOTICE": "1", **env}
     # the limit catches a hang, not a slow machine
@@ -123,8 +129,10 @@ def test_a_cold_compile_is_announced_on_a_non_terminal_stdout_and_a_warm_load_is
     cold = _run(tmp_path, cache)
     assert _value(cold) == "4.0"
     lines = cold.stdout.splitlines()
-    assert lines[0] == f"compiling the kernel for a test kernel (once; cached in {cache})"
-    assert lines[1].startswith("  compiled entry in ") and lines[1].endswith(" s")
+    where = next(ln for ln in lines if ln.startswith("dir")).split(maxsplit=1)[1]
+    assert lines[0] == f"compiling the kernel for a test kernel (once; cached in {where})"
+    assert Path(where).parent == cache
+    assert lines[1].startswith("  compiled entry_point in ") and lines[1].endswith(" s")
     assert float(next(ln for ln in lines if ln.startswith("compile_s")).split()[1]) > 0
     warm = _run(tmp_path, cache)
     assert _value(warm) == "4.0"
@@ -132,25 +140,26 @@ def test_a_cold_compile_is_announced_on_a_non_terminal_stdout_and_a_warm_load_is
     assert float(next(ln for ln in warm.stdout.splitlines() if ln.startswith("compile_s")).split()[1]) == 0.0
 
 
-def test_a_tampered_cached_source_is_never_executed_and_is_rewritten(tmp_path: Path) -> None:
+def test_each_configuration_has_its_own_entries_and_the_cache_holds_no_source(tmp_path: Path) -> None:
+    """Two configurations of one module (the same code, another law bound) in one cache: each compiles once into
+    its own directory and each process loads its own (numba's own locators key by the source file, which the two
+    share: a configuration would load the other's machine code). The cache holds numba's tagged entries only."""
     cache = tmp_path / "cache"
-    _value(_run(tmp_path, cache))
-    (py,) = cache.glob("t_*.py")
-    marker = tmp_path / "pwned"
-    py.write_text(py.read_text() + f"\nopen({str(marker)!r}, 'w').write('ran')\n")
-    p = _run(tmp_path, cache)
-    assert _value(p) == "4.0"
-    assert not marker.exists()
-    assert p.stderr.count("\n") == 1 and "does not match its key (tampered or truncated)" in p.stderr
-    assert "Traceback" not in p.stderr
-    assert "pwned" not in py.read_text()
+    assert _value(_run(tmp_path, cache, scale="2.0")) == "4.0"
+    three = _run(tmp_path, cache, scale="3.0")
+    assert _value(three) == "5.5" and "compiling the kernel" in three.stdout
+    again = _run(tmp_path, cache, scale="2.0")
+    assert _value(again) == "4.0" and "compiling" not in again.stdout
+    dirs = sorted(p for p in cache.iterdir() if p.is_dir())
+    assert len(dirs) == 2 and all(p.name.startswith("t_") for p in dirs)
+    assert {f.suffix for d in dirs for f in d.iterdir()} == {".nbi", ".nbc"}
 
 
 @pytest.mark.parametrize("damage", ["truncate", "random", "foreign"])
 def test_a_damaged_numba_entry_is_never_unpickled_and_compiles_again(tmp_path: Path, damage: str) -> None:
     cache = tmp_path / "cache"
     _value(_run(tmp_path, cache))
-    entries = sorted((cache / "__pycache__").glob("t_*.nb[ic]"))
+    entries = sorted(cache.glob("t_*/*.nb[ic]"))
     assert {e.suffix for e in entries} == {".nbi", ".nbc"}
     for e in entries:
         raw = e.read_bytes()
@@ -196,7 +205,7 @@ def test_an_unusable_cache_directory_falls_back_to_a_temporary_one(tmp_path: Pat
     assert _value(p) == "4.0"
     assert p.stderr.count("\n") == 1
     assert f"kernel cache directory {blocker / 'kernels'} is not usable" in p.stderr
-    f = Path(next(ln for ln in p.stdout.splitlines() if ln.startswith("file")).split(maxsplit=1)[1])
+    f = Path(next(ln for ln in p.stdout.splitlines() if ln.startswith("dir")).split(maxsplit=1)[1])
     assert f.parent.name.startswith("cftlab-kernels-") and blocker.read_text() == "not a directory"
 
 

@@ -340,9 +340,9 @@ A = f"{F}::test_result_attribute_problems_are_one_line"
 M = f"{F}::test_damaged_sweep_manifest_is_one_line"
 KC = "tests/test_kernel_cache.py"
 DEDICATED: list[tuple[str, str, str]] = [
-    ("kernel cache: code appended to a cached loop_*.py", "never executed (the module runs the source generated "
-     "in the process); the file is rewritten; one warning line", f"{KC}::test_a_tampered_cached_source_is_never_"
-     "executed_and_is_rewritten"),
+    ("kernel cache: two configurations of the loop (another law bound) in one cache", "each compiles once into its "
+     "own directory and loads its own entries; the cache holds numba's tagged entries only, no source",
+     f"{KC}::test_each_configuration_has_its_own_entries_and_the_cache_holds_no_source"),
     ("kernel cache: a truncated numba entry (.nbi, .nbc)", "never unpickled; compiled again with one warning line; "
      "the next process loads the new entry silently",
      f"{KC}::test_a_damaged_numba_entry_is_never_unpickled_and_compiles_again[truncate]"),
@@ -603,8 +603,8 @@ def _table() -> str:
              "warning; two sweeps into one directory: the second is refused. A URDF that is not XML: one line "
              "(yourdfpy's log lines are not printed). A `--stream` run whose recorded "
              "signals alone exceed the free disk is refused up front (a lower bound: the recorded state is not "
-             "counted). The kernel cache is data too: its `.py` files are never executed and numba's entries carry an "
-             "HMAC tag checked before unpickling (docs/design.md).",
+             "counted). The kernel cache is data too: it holds no source (the loop is real code), and numba's "
+             "entries carry an HMAC tag checked before unpickling (docs/design.md).",
              "", f"{len(rows)} cases.", "", "| # | case | command | promised outcome | test |", "|---|---|---|---|---|"]
     for k, (desc, cmd, outcome, node) in enumerate(rows, 1):
         lines.append(f"| {k} | {_cell(desc)} | {('`' + _cell(cmd) + '`') if cmd else ''} | {_cell(outcome)} | "

@@ -68,19 +68,19 @@ def test_joint_limits_on_a_robot_without_them_is_an_error():
 
 def test_rbf_input_normalisation_is_the_identity_by_default():
     """Default centre 0 and scale 1 give the paper's features bit for bit (regression check)."""
-    from cftlab.engine.codegen import load_module
     from cftlab.model.local.rbf import RBFConfig, RBFNetwork, features
 
-    src = ("import numba as nb\n@nb.njit\ndef f(R, q, qd, out):\n    features(R, q, qd, out, 0)\n")
-    mod = load_module("rbf_test", src, {"features": features})
+    def f(R, q, qd, out):   # the law as the controller calls it (a numba function, called from Python)
+        features(R, q, qd, out, 0)
+
     q, qd = np.array([0.3, -1.2]), np.array([0.1, 0.05])
     a, b = np.zeros(10), np.zeros(10)
-    mod.f(RBFNetwork.from_config(RBFConfig(), 2).params(), q, qd, a)
-    mod.f(RBFNetwork.from_config(RBFConfig(input_center=[0.0] * 4, input_scale=[1.0] * 4), 2).params(), q, qd, b)
+    f(RBFNetwork.from_config(RBFConfig(), 2).params(), q, qd, a)
+    f(RBFNetwork.from_config(RBFConfig(input_center=[0.0] * 4, input_scale=[1.0] * 4), 2).params(), q, qd, b)
     assert np.array_equal(a, b)
     c = np.zeros(10)
     net = RBFNetwork.from_config(RBFConfig(input_center=[1.0, 0, 0, 0], input_scale=[2.0, 1, 1, 1]), 2)
-    mod.f(net.params(), np.array([1.6, -1.2]), qd, c)   # (1.6 - 1) / 2 = 0.3
+    f(net.params(), np.array([1.6, -1.2]), qd, c)   # (1.6 - 1) / 2 = 0.3
     np.testing.assert_allclose(c, a, rtol=1e-15)
 
 

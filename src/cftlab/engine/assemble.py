@@ -1,21 +1,11 @@
-r"""The closed loop assembled from its parts, compiled as one kernel per configuration (docs/design.md).
+r"""The closed loop assembled from its parts (docs/design.md "The engine").
 
-State (one flat vector per sample, block-major, each block robot-contiguous): ``q`` (N, d), ``qd`` (N, d)
-(plant, eq. (2)); ``xi`` (N, 3, d) = col(x_hat, v_hat, a_hat) (observer, eq. (7)); ``ctrl`` (N, n_c) = the
-controller's declared blocks, robot-major (HFNA: ``Khat`` (m, d) then ``varpi``). A leading batch axis carries
-independent samples.
-
-The engine-level equations, written once here (docs/model.md §5-§6):
-
-* neighbourhood errors :math:`\Phi_i=\sum_j l_{ij}\xi_j+b_i(\xi_i-\gamma_{0,k(i)})` (CSR Laplacian);
-* local errors :math:`\hat e_i=q_i-r_i-\hat x_i`, :math:`\dot{\hat e}_i=\dot q_i-\hat v_i`;
-* bias forces :math:`h=C(q,\dot q)\dot q+g(q)` of the true and nominal models;
-* plant :math:`M\ddot q=\psi(\tau)-h-d(t)`;
-* lumped uncertainty :math:`F_i=M_{i0}\ddot q_i+h_{i0}-\tau_i` (so that the nominal model plus F reproduces the
-  plant) and the NN approximation error :math:`\varepsilon_i=F_i-\hat K_i^{\mathsf T}\varphi_i` (Fig. 10).
-
-:func:`kernel_source` expands ``kernel.tmpl`` with the configuration's sizes and laws; the result is cached
-on disk by :mod:`cftlab.engine.codegen`.
+:class:`System` holds a configuration: the graph, the leaders, the true and nominal robot models, the observer,
+controller, actuator and disturbance parts, the integrator and the events. Its state layout is
+:class:`StateLayout`; its compiled loop is :mod:`cftlab.engine.loop`, composed with the configuration's sizes,
+flags and laws (:meth:`System.namespace`, :func:`cftlab.engine.compose.compose`) and cached on disk. The
+equations the engine itself adds (neighbourhood errors, local errors, bias forces, plant, lumped uncertainty)
+are written once, in :mod:`cftlab.engine.loop`.
 """
 
 from __future__ import annotations
@@ -25,7 +15,6 @@ import math
 import re
 from dataclasses import dataclass
 from functools import cached_property
-from importlib import resources
 from typing import Any
 
 import numpy as np
@@ -33,6 +22,7 @@ from numpy.typing import NDArray
 
 from ..errors import ConfigError, SimulationDiverged
 from .linalg import solve_default
+from .loop import ADAPTIVE_STATE
 from .tableau import (
     ADAPTIVE,
     LINEARLY_IMPLICIT,
@@ -55,566 +45,24 @@ ROBOTS_CHUNK_BYTES = 64 << 20   # ... and within this much memory for a chunk's 
 Arr = NDArray[np.float64]
 SIGNALS = ("s", "e_hat", "ed_hat", "tau", "tau1", "tau2", "psi", "F", "eps", "e", "ed", "xtilde", "vtilde", "atilde")
 
-# The observer layer's rows of robot i (eq. (7)) from the stage state Y (it reads no robot state)
-_OBS_ROBOT = """\
-bx = oxi + i * 3 * D
-ci = cl[i]
-for c in range(3 * D):
-    PHI[c] = 0.0
-for p_ in range(indptr[i], indptr[i + 1]):
-    jb = oxi + indices[p_] * 3 * D
-    for c in range(3 * D):
-        PHI[c] += ldata[p_] * Y[jb + c]
-for r_ in range(3):
-    for k in range(D):
-        acc = PHI[r_ * D + k] + bpin[i] * (Y[bx + r_ * D + k] - G[ci, r_, k])
-        nxt = Y[bx + (r_ + 1) * D + k] if r_ < 2 else 0.0
-        DY[bx + r_ * D + k] = obs_law(PO, r_, nxt, acc)
-"""
-
-# The local layer of robot i: its own state (q, qd, controller) from YL at offsets lq, lqd, lc as robot iQ (the
-# full state and i in a whole-network evaluation; a block's stack copy and the lane in the layered step loop),
-# the observer's estimates from Y; the controller's derivatives into DL, its torque into TB (lane l_), the signals
-# known before the actuator into SG and what the others need into SB when wsig (the plant follows: _LOCAL_PLANT)
-_LOCAL_ROBOT = """\
-bx = oxi + i * 3 * D
-for k in range(D):
-    q[k] = YL[lq + iQ * D + k]
-    qd[k] = YL[lqd + iQ * D + k]
-@EVENTS_AT@
-for k in range(D):
-    xh[k] = Y[bx + k]
-    vh[k] = Y[bx + D + k]
-    ah[k] = Y[bx + 2 * D + k]
-    @E_HAT@
-@FEATURES@
-nom_mass(PN, i, qm, M0@FN@)
-@NOM_BIAS@
-for j in range(NC):
-    cst[j] = YL[lc + iQ * NC + j]
-@LANE_COPY@
-ctrl_law(PC, i, ts, qm, qdm, e, ed, ah, M0, hn, cst, dcs, tau1, tau2, s, nn, work)
-for j in range(NC):
-    DL[lc + iQ * NC + j] = dcs[j]
-for k in range(D):
-    TB[l_ * D + k] = tau1[k] + tau2[k]
-if wsig:
-    for k in range(D):
-        tau = tau1[k] + tau2[k]
-        SB[l_, k] = hn[k] - tau
-        SB[l_, D + k] = nn[k]
-        for j in range(D):
-            SB[l_, 2 * D + k * D + j] = M0[k, j]
-        SG[i, 0, k] = s[k]
-        SG[i, 1, k] = e[k]
-        SG[i, 2, k] = ed[k]
-        SG[i, 3, k] = tau
-        SG[i, 4, k] = tau1[k]
-        SG[i, 5, k] = tau2[k]
-        SG[i, 9, k] = q[k] - off[i, k] - G[ci, 0, k]
-        SG[i, 10, k] = qd[k] - G[ci, 1, k]
-        SG[i, 11, k] = xh[k] - G[ci, 0, k]
-        SG[i, 12, k] = vh[k] - G[ci, 1, k]
-        SG[i, 13, k] = ah[k] - G[ci, 2, k]
-"""
-
-# The plant of the robot in lane l_ (robot i, its local state at iQ as above) after the actuator's lane law turned the
-# torques TB of its block of lanes into PSB: its true model, the faults, qdd, and the signals that need them
-_LOCAL_PLANT = """\
-for k in range(D):
-    q[k] = YL[lq + iQ * D + k]
-    qd[k] = YL[lqd + iQ * D + k]
-@FEATURES_PLANT@
-true_mass(PT, i, q, M@FT@)
-@TRUE_BIAS@
-for k in range(D):
-    psi[k] = PSB[l_ * D + k]
-    @FAULT@
-    rh[k] = psi[k] - ht[k] - dist[k]
-true_solve(PT, i, M, rh, qdd)
-for k in range(D):
-    DL[lq + iQ * D + k] = qd[k]
-    DL[lqd + iQ * D + k] = qdd[k]
-if wsig:
-    for k in range(D):
-        F = SB[l_, k]
-        for j in range(D):
-            F += SB[l_, 2 * D + k * D + j] * qdd[j]
-        SG[i, 6, k] = psi[k]
-        SG[i, 7, k] = F
-        SG[i, 8, k] = F - SB[l_, D + k]
-"""
-
-# At the last robot of a block of lanes of a whole-network evaluation: the actuator's lane law, then the plants
-_PLANTS = """\
-if l_ == nl_ - 1:
-    act_law(PA, TB, PSB, nl_ * D)
-    for l_ in range(nl_):
-        i = i0_ + l_
-        iQ = i
-        @LOCAL_PLANT@
-"""
-
-# Robot i of a whole-network evaluation at (ts, Y) into DY (the right-hand side, the adaptive pairs, records)
-_ROBOT = ("ci = cl[i]\n@LANES@\n" + _OBS_ROBOT + "YL = Y\nDL = DY\nlq = oq\nlqd = oqd\nlc = oc\niQ = i\n"
-          + _LOCAL_ROBOT + _PLANTS)
-
-# e_hat = q_m - r_i - x_hat and its derivative (docs/model.md §5), written once: per robot in the robot block, or
-# for a block of LANES robots before it when the controller has a lane law (see _LANES)
-_E_HAT = "{e} = {qm} - off[{i}, k] - {xh}\n{ed} = {qdm} - {vh}"
-
 LANES = 16   # robots per block of a controller's lane law (its loop over LANES * d entries vectorises; 16: 2-3 % faster
              # than 8)
 LOCAL_BLOCK = 32   # robots per block of the layered step loop (a multiple of LANES)
 
-# At the first robot of every block of LANES robots: e_hat of the block into EB/EDB, then the controller's lane
-# law; l_ is the robot's lane. Every robot loop sets inext = -1 and ihi = its end before it starts.
-_LANES = """\
-if i >= inext:
-    i0_ = i
-    nl_ = min(LANES, ihi - i)
-    inext = i + nl_
-    for l_ in range(nl_):
-        ii = i + l_
-        for k in range(D):
-            @E_HAT_LANE@
-    ctrl_lanes(PC, EB, EDB, PB, nl_ * D)
-    @FEATURES_LANE@
-l_ = i - i0_"""
 
-_BIAS_LAW = "{m}_bias({P}, i, {q}, {qd}, {h}{f})"
-_BIAS_CORIOLIS = """\
-{m}_coriolis({P}, i, {q}, {qd}, {C}{f})
-{m}_gravity({P}, i, {q}, {h}{f})
-for k in range(D):
-    u0 = {h}[k]
-    for j in range(D):
-        u0 += {C}[k, j] * {qd}[j]
-    {h}[k] = u0"""
-
-
-def _bias(robot: Any, m: str, f: str) -> str:
-    """The bias forces h = C(q, qd) qd + g(q) of the true (``m = "true"``, at the true state) or nominal model (at
-    the measured state qm, qdm): its ``bias`` law, or composed from its ``coriolis`` and ``gravity`` laws
-    (docs/model.md §5); ``f``: the features argument (", ft", or "" for a model without features)."""
-    P, h, C, q, qd = ("PT", "ht", "C", "q", "qd") if m == "true" else ("PN", "hn", "C0", "qm", "qdm")
-    return (_BIAS_LAW if robot.has_bias_law() else _BIAS_CORIOLIS).format(m=m, P=P, h=h, C=C, q=q, qd=qd, f=f)
-
-
-_OBS_SUM = "PHI[c] += ldata[p_] * Y[jb + c]"
-_OBS_PIN = "acc = PHI[r_ * D + k] + bpin[i] * (Y[bx + r_ * D + k] - G[ci, r_, k])"
-
-
-def _robot_source(robot: str, ev: Any) -> str:
-    """The robot block with the events' hooks (docs/model.md §12): the interval's graph and pinning, measured
-    q and qd, actuator faults, delayed or lost neighbour information. Every hook is emitted when the scenario
-    has any event, so that one kernel serves every event mix of a configuration; each hook is gated by the
-    interval's flags (computed once per stage by :data:`_EVENTS_STAGE`), so an interval where nothing happens
-    costs a few branches. Without events the hooks vanish and the kernel is the event-free one."""
-    if ev is None or not ev.any:
-        return _expand(_expand(robot, "EVENTS_AT", "qm = q\nqdm = qd", True), "FAULT", "pass", True)
-    robot = robot.replace(_OBS_SUM, "PHI[c] += LD[p_] * (Y[jb + c] if (not net or indices[p_] == i) else "
-                          "ENB[b, p_, c])")
-    robot = robot.replace(_OBS_PIN, "acc = PHI[r_ * D + k] + BP[i] * (Y[bx + r_ * D + k] - G[ci, r_, k])")
-    at = ("if noisy:\n    for k in range(D):\n        qn[k] = EQM[b, i, k]\n        qdn[k] = EQM[b, i, D + k]\n"
-          "    qm = qn\n    qdm = qdn\nelse:\n    qm = q\n    qdm = qd")
-    fault = "if act:\n    psi[k] = actuate_fault(AE, AB, AS, AV, iv, i, k, psi[k])"
-    return _expand(_expand(robot, "EVENTS_AT", at, True), "FAULT", fault, True)   # a piece has both, one or none
-
-
-# once per stage, before the robot loop: the interval and its tables (events only)
-_EVENTS_STAGE = """\
-iv = interval_at(PE, ts)
-LD = PE.ldata[iv]
-BP = PE.bpin[iv]
-ELP = PE.ploss[iv]
-ETAU = PE.tau[iv]
-net = ELP > 0.0 or ETAU > 0.0
-act = PE.act_on[iv]
-noisy = PE.noise_on[iv]
-AE, AB, AS, AV = PE.eff, PE.bias, PE.stuck, PE.stuck_val
-ENB = PE.nb
-EQM = PE.qm"""
-
-
-# The fixed-step loop, layer by layer (docs/design.md "Stepping the hierarchy"). The observer layer reads no
-# robot state and a robot's local layer reads only its own state and its own observer's estimates, so one
-# explicit step is: the observer through every stage and its update (stage states kept in YS), then each block
-# of LB robots through every stage with its local state in a cache-resident work array (KB). Per entry the
-# arithmetic is that of a whole-state stage loop, in the same order: the results are bit-identical to it.
-_STEPS = """\
-r0 = (k0 + stride - 1) // stride
-FAIL[b] = -1
-m_ = 0
-keep = False
-BK = x
-for kk in range(k0, k1):
-    t0 = kk * h
-    @STEP_START@
-    want = (kk % stride) == 0
-    r = kk // stride - r0
-    @OBS_STAGES@
-    bad = obad
-    lo = 0
-    hi = N
-    ka = kk
-    kb = kk + 1
-    @LOCAL_PASS@
-    if want:
-        G = GS[0, 0]
-        @RECORD_LEAD@
-    if bad != 0.0 or not math.isfinite(bad):
-        FAIL[b] = kk + 1
-        break
-    @STEP_END@
-"""
-
-# The observer layer of step kk through every stage, then its update: its stage states into YS[m_] (stage 0: a
-# copy of x's), the leaders and disturbances of each stage into GS[m_], DS[m_] (m_: the step's place in a chunk
-# of steps); obad is non-zero or NaN if an entry of the update is not finite
-_OBS_STAGES = """\
-for j in range(oxi, oxi + 3 * N * D):
-    YS[m_, 0, j] = x[j]
-for st in range(S):
-    ts = t0 + Cc[st] * h
-    G = GS[m_, st]
-    dist = DS[m_, st]
-    if st > 0 and Cc[st] == Cc[st - 1]:   # a stage at the previous one's time (RK4's second and third)
-        for kq in range(K):
-            for rr in range(3):
-                for k in range(D):
-                    G[kq, rr, k] = GS[m_, st - 1, kq, rr, k]
-    else:
-        leaders_at(PL, ts, G)
-    dist_law(PD, ts, dist)
-    if st > 0:
-        combine_range(oxi, oxi + 3 * N * D, x, KS, YS[m_, st], st, hA)
-    Y = YS[m_, st]
-    DY = KS[st]
-    @GATHER@
-    for i in range(N):
-        @OBS_ROBOT@
-obad = update_range(oxi, oxi + 3 * N * D, x, KS, hB)
-"""
-
-# Robots lo..hi-1 through every stage of steps ka..kb-1, LB at a time, each block through all those steps before
-# the next block (a robot's local layer reads only its own state and its observer's stage states YS[kl - ka],
-# computed before for the whole chunk of steps). A block's local state is copied into XB (q, qd (nb, D), then the
-# controller's (nb, NC): one contiguous vector; with keep, also into the backup BK), its stage states
-# YB = XB + sum_p hA[st, p] KB[p] and its derivatives KB[st] stay in cache; per step its record (at t0, before the
-# update, from x: the block is written back to x first), its update and its projection; after the steps, or at
-# the first step whose update is not finite, the copy back into x
-_LOCAL_PASS = """\
-YB = KB[S]
-XB = KB[S + 1]
-lq = 0
-for i0 in range(lo, hi, LB):
-    nb = min(LB, hi - i0)
-    lqd = nb * D
-    lc = 2 * nb * D
-    ml = lc + nb * NC
-    for j in range(nb * D):
-        XB[j] = x[oq + i0 * D + j]
-        XB[lqd + j] = x[oqd + i0 * D + j]
-    for j in range(nb * NC):
-        XB[lc + j] = x[oc + i0 * NC + j]
-    if keep:
-        for j in range(nb * D):
-            BK[oq + i0 * D + j] = XB[j]
-            BK[oqd + i0 * D + j] = XB[lqd + j]
-        for j in range(nb * NC):
-            BK[oc + i0 * NC + j] = XB[lc + j]
-    for kl in range(ka, kb):
-        t0 = kl * h
-        ml_ = kl - ka
-        want = (kl % stride) == 0
-        r = kl // stride - r0
-        for st in range(S):
-            ts = t0 + Cc[st] * h
-            G = GS[ml_, st]
-            dist = DS[ml_, st]
-            Y = YS[ml_, st]
-            wsig = want and st == 0
-            if st > 0:
-                combine_seg(XB, 0, KB, YB, 0, ml, st, hA)
-            YL = XB if st == 0 else YB
-            DL = KB[st]
-            @EVENTS_LOCAL@
-            for j0 in range(0, nb, LANES):
-                nl = min(LANES, nb - j0)
-                @LANES_BLOCK@
-                for l_ in range(nl):
-                    iQ = j0 + l_
-                    i = i0 + iQ
-                    ci = cl[i]
-                    @LOCAL_ROBOT@
-                act_law(PA, TB, PSB, nl * D)
-                for l_ in range(nl):
-                    iQ = j0 + l_
-                    i = i0 + iQ
-                    @LOCAL_PLANT@
-        if want:
-            if kb > ka + 1:
-                @BLOCK_TO_X@
-            Y = x
-            YX = YS[ml_, 0]
-            for i in range(i0, i0 + nb):
-                @RECORD_ROBOT@
-        bb = update_seg(XB, 0, KB, 0, ml, hB)
-        bad += bb
-        if bb == 0.0:
-            for iQ in range(nb):
-                i = i0 + iQ
-                @PROJECT@
-        elif kb > ka + 1:
-            break
-    @BLOCK_TO_X@
-"""
-
-# The block's local state from its vector XB back into x
-_BLOCK_TO_X = """\
-for j in range(nb * D):
-    x[oq + i0 * D + j] = XB[j]
-    x[oqd + i0 * D + j] = XB[lqd + j]
-for j in range(nb * NC):
-    x[oc + i0 * NC + j] = XB[lc + j]
-"""
-
-# Integration state of a sample between calls of run_adaptive (columns of ST)
-ADAPTIVE_STATE = ("t", "h", "err_old", "accepted", "rejected", "h_min", "h_max", "stiff_run", "nonstiff_run",
-                  "stiff_since", "stiff_stretches", "evaluations", "next_record", "stiff_time")
-
-_ADAPTIVE = """\
-t = ST[b, 0]
-h = ST[b, 1]
-errold = ST[b, 2]
-r = int(ST[b, 12])
-FAIL[b] = -1.0
-if r < rlim:
-    @FIRST_STAGE@
-    while r < rlim and r < nrt and RT[r] <= t:
-        Y = x
-        @RECORD_AT@
-rejected = False
-while r < rlim and r < nrt:
-    if h > hmax:
-        h = hmax
-    tn = t + h
-    if t + 1.0001 * h >= tstop:
-        h = tstop - t
-        tn = tstop
-    if not (h >= hmin) or tn <= t:  # NaN, below the floor, or too small to move t: stop with a report
-        FAIL[b] = t
-        break
-    for st in range(1, S + 1):
-        for p in range(st):
-            hTA[st, p] = h * TA[st, p]
-        combine_range(np.int64(0), n, x, KS, Yb, st, hTA)
-        if st == istf:
-            for j in range(n):
-                Ys[j] = Yb[j]
-        ts = t + TC[st] * h if st < S else tn
-        Y = Yb
-        DY = KS[st]
-        wsig = np.bool_(False)
-        eval_robots(np.int64(0), N, ts, Y, DY, SG, wsig, G, dist, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin,
-                    cl, off, K, PL, PD, PO, PC, PA, PT, PN, PE)
-    ST[b, 11] += S
-    acc = 0.0
-    for j in range(n):
-        ee = 0.0
-        for p in range(S + 1):
-            ee += TE[p] * KS[p, j]
-        sc = ATOL[j] + rtol * max(abs(x[j]), abs(Yb[j]))
-        qv = h * ee / sc
-        acc += qv * qv
-    err = math.sqrt(acc / n)
-    if not (err <= 1.0):
-        ST[b, 4] += 1
-        h *= step_rejected(err, kexp)
-        rejected = True
-        if h < hmin:
-            FAIL[b] = t
-            if not math.isfinite(err):
-                for j in range(n):
-                    x[j] = Yb[j]
-            break
-        continue
-    nxt = r
-    while nxt < nrt and RT[nxt] <= tn:
-        nxt += 1
-    if nxt > rlim:
-        break
-    while r < nxt:
-        th = (RT[r] - t) / h
-        if th >= 1.0:
-            for j in range(n):
-                Yn[j] = Yb[j]
-        else:
-            for p in range(S + 1):
-                wp = 0.0
-                thp = th
-                for m_ in range(TP.shape[1]):
-                    wp += TP[p, m_] * thp
-                    thp *= th
-                W[p] = h * wp
-            for j in range(n):
-                v = x[j]
-                for p in range(S + 1):
-                    v += W[p] * KS[p, j]
-                Yn[j] = v
-        Y = Yn
-        @RECORD_AT@
-    if istf >= 0:
-        num = 0.0
-        den = 0.0
-        for j in range(n):
-            u = KS[S, j] - KS[istf, j]
-            w_ = Yb[j] - Ys[j]
-            num += u * u
-            den += w_ * w_
-        if den > 0.0 and h * math.sqrt(num / den) > 0.98 * stab:
-            ST[b, 8] = 0.0
-            ST[b, 7] += 1
-            if ST[b, 7] == 15:
-                ST[b, 10] += 1
-                if ST[b, 10] == 1:
-                    ST[b, 13] = t
-        else:
-            ST[b, 8] += 1
-            if ST[b, 8] >= 6:
-                ST[b, 7] = 0.0
-    for j in range(n):
-        x[j] = Yb[j]
-        KS[0, j] = KS[S, j]
-    t = tn
-    moved = False
-    for i in range(N):
-        @PROJECT_ADAPTIVE@
-    if moved:  # the projection changed x: the first stage of the next step is evaluated again
-        @FIRST_STAGE@
-    ST[b, 3] += 1
-    if h < ST[b, 5]:
-        ST[b, 5] = h
-    if h > ST[b, 6]:
-        ST[b, 6] = h
-    fac = step_accepted(err, errold, kexp, rejected)
-    errold = max(err, 1e-4)
-    rejected = False
-    if t >= tstop:
-        break
-    h *= fac
-ST[b, 0] = t
-ST[b, 1] = h
-ST[b, 2] = errold
-ST[b, 12] = r
-"""
-
-# Calls of the separately compiled eval_robots pass np.int64(0) and np.bool_(...), never a literal 0 or True: numba
-# compiles one version of a callee per literal argument, and each version of eval_robots is a whole compile of
-# every robot law.
-# the first stage k_0 = f(t, x) of an adaptive step (at a call's start, and after a projection moved x)
-_FIRST_STAGE = """\
-ts = t
-Y = x
-DY = KS[0]
-wsig = np.bool_(False)
-eval_robots(np.int64(0), N, ts, Y, DY, SG, wsig, G, dist, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl,
-            off, K, PL, PD, PO, PC, PA, PT, PN, PE)
-ST[b, 11] += 1
-"""
-
-# the record of point r (time RT[r]) of an adaptive run from the state Y: signals, then row r - rbase
-_RECORD_AT = """\
-ts = RT[r]
-DY = DZ
-wsig = np.bool_(True)
-eval_robots(np.int64(0), N, ts, Y, DY, SG, wsig, G, dist, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl,
-            off, K, PL, PD, PO, PC, PA, PT, PN, PE)
-r_ = r
-r = r - rbase
-@RECORD@
-r = r_ + 1
-"""
-
-# The record of robot i of sample b as point r from the state Y (its observer's entries from YX) and the signals SG
-_RECORD_ROBOT = """\
-for k in range(D):
-    REC[r, b, i, k] = Y[oq + i * D + k]
-    REC[r, b, i, D + k] = Y[oqd + i * D + k]
-for k in range(3 * D):
-    REC[r, b, i, 2 * D + k] = YX[oxi + i * 3 * D + k]
-@REC_CTRL@
-for g in range(NSIG):
-    for k in range(D):
-        RSIG[r, b, i, g, k] = SG[i, g, k]
-"""
-
-# and of the leaders G (sample 0 only: they are the same for every sample)
-_RECORD_LEAD = """\
-if b == 0:
-    for kq in range(K):
-        for rr in range(3):
-            for k in range(D):
-                RLEAD[r, kq, rr, k] = G[kq, rr, k]
-"""
-
-_RECORD = "YX = Y\nfor i in range(N):\n    @RECORD_ROBOT@\n" + _RECORD_LEAD
-
-# Per-robot scratch of every loop, on the stack (engine/stack.py): D-vectors, D x D matrices, the controller's
-# state, derivative and work arrays
-_SCRATCH = "\n".join([*(f"{v} = stack_array(D, 0)" for v in ("q", "qd", "qn", "qdn", "xh", "vh", "ah", "e", "ed", "hn",
-                                                              "ht", "tau1", "tau2", "s", "nn", "psi", "rh", "qdd")),
-                      *(f"{v} = stack_array(D, D)" for v in ("M0", "C0", "M", "C")),
-                      "cst = stack_array(@NC1@, 0)", "dcs = stack_array(@NC1@, 0)", "work = stack_array(@NW1@, 0)",
-                      "PHI = stack_array(@D3@, 0)", "TB = stack_array(@LDA@, 0)", "PSB = stack_array(@LDA@, 0)",
-                      "SB = stack_array(LANES, @NSB@)"])
-
-
-_LANE_SCRATCH = "\nEB = stack_array(@LD@, 0)\nEDB = stack_array(@LD@, 0)\nPB = stack_array(@NLV@, @LD@)"
-# the robot models' features (docs/model.md §5): a block's in FB, robot i's in ft (true model) and fn (nominal)
-_FEATURE_SCRATCH = ("\nFB = stack_array(@NFB@, LANES)\nft = stack_array(@NFB@, 0)\nFBN = stack_array(@NFB@, 1)\n"
-                    "fn = stack_array(@NFB@, 0)")
-
-
-def _expand(text: str, name: str, body: str, optional: bool = False) -> str:
-    """Replace every line ``<indent>@name@`` by ``body`` indented to the same column (a tag not alone on its
-    line stays). A missing tag is an error unless ``optional``: a piece that lost its tag would otherwise drop
-    the code meant for it without a word. String search rather than a multi-line regex, which was slower."""
-    tag = f"@{name}@"
-    j = text.find(tag)
-    if j < 0:
-        if optional:
-            return text
-        raise RuntimeError(f"kernel template: no line @{name}@ to expand (engine/assemble.py)")
-    lines = body.splitlines()
-    out, pos = [], 0
-    while j >= 0:
-        start = text.rfind("\n", 0, j) + 1
-        end = text.find("\n", j)
-        end = len(text) if end < 0 else end
-        ind = text[start:j]
-        if ind.strip(" \t") or text[j + len(tag):end].strip(" \t"):
-            out.append(text[pos:end])
-        else:
-            out.append(text[pos:start])
-            out.append("\n".join(ind + line if line else line for line in lines))
-        pos = end
-        j = text.find(tag, pos)
-    out.append(text[pos:])
-    return "".join(out)
+_LOOP_FILES = ("engine/loop.py", "engine/compose.py")
 
 
 def _compile_message(exc: Exception) -> str:
     """One line from a numba error raised while a kernel compiles: the first user source line it names (not
-    numba's, not the generated kernel's) and numba's first specific complaint (numba's terminal colours removed)."""
+    numba's, not the loop's) and numba's first specific complaint (numba's terminal colours removed)."""
     text = re.sub(r"\x1b\[[0-9;]*m", "", str(exc))
     lines = text.splitlines()
     what = next((ln.strip() for ln in lines if ln.strip() and not ln.strip().startswith("Failed in")), "").rstrip(":")
     where = ""
     for j, ln in enumerate(lines):
         m = re.match(r'\s*File "([^"]+)", line (\d+):', ln)
-        if m and "numba" not in m.group(1) and "kernels" not in m.group(1):
+        if m and "numba" not in m.group(1) and not m.group(1).endswith(_LOOP_FILES):
             src = next((lines[k].strip() for k in range(j + 2, min(j + 5, len(lines)))
                         if lines[k].strip() and not lines[k].strip().startswith("^")), "")
             where = f" at {m.group(1)}:{m.group(2)} ({src.split('  #')[0].strip()})"
@@ -786,7 +234,6 @@ class System:
         N = topology.n
         self.scenario_name = self.controller_kind = ""   # set by the scenario that builds it (for the notice)
         self.events = events if events is not None and events.any else None
-        self._no_events: Any = None
         d = plant.dof
         if plant.n_robots != N or nominal.n_robots != N:
             raise ConfigError(f"robots: {plant.n_robots} true and {nominal.n_robots} nominal robots for a graph of {N}")
@@ -841,200 +288,71 @@ class System:
         return self.layout.dof
 
     # ------------------------------------------------------------------ kernel
-    def _laws(self) -> dict[str, Any]:
-        pl, nl = type(self.plant).laws, type(self.nominal).laws
-        ns = {
-            "obs_law": type(self.observer).laws["observer"],
-            "ctrl_law": type(self.controller).laws["control"],
-            "act_law": type(self.actuator).laws["actuate"],
-            "dist_law": type(self.disturbance).laws["disturb"],
-            "true_solve": pl.get("solve", solve_default),
-            "step_rejected": step_rejected,
-            "step_accepted": step_accepted,
-        }
-        for m, laws in (("true", pl), ("nom", nl)):
-            for k in ("mass", "bias", "coriolis", "gravity", "features"):
-                if k in laws:
-                    ns[f"{m}_{k}"] = laws[k]
-        if self.has_projection:
-            ns["ctrl_project"] = type(self.controller).laws["project"]
-        if self.has_lanes:
-            ns["ctrl_lanes"] = type(self.controller).laws["lanes"]
-        if self.events is not None and self.events.any:
-            from ..model import events as ev_laws
-
-            for k in ("interval_at", "measure", "actuate_fault", "gather", "remember", "deliver"):
-                ns[k] = getattr(ev_laws, k)
-        for j, f in enumerate(self.leaders.laws()):
-            ns[f"leader_{j}"] = f
-        return ns
-
     @property
     def has_lanes(self) -> bool:
         """True when the controller has a lane law (``lanes``: its per-joint powers for a block of robots)."""
         return "lanes" in type(self.controller).laws
-
-    def _lane_source(self, robot: str, ev: Any) -> str:
-        """The robot block with e_hat computed per robot, or, for a controller with a lane law, per block of LANES
-        robots (measured q, q-dot where the events add noise) and the lane values copied into the law's work."""
-        if not self.has_lanes:
-            e = _E_HAT.format(e="e[k]", ed="ed[k]", qm="qm[k]", qdm="qdm[k]", i="i", xh="xh[k]", vh="vh[k]")
-            one = "i0_ = i\nnl_ = 1\nl_ = 0"   # blocks of one robot (the plant pass, _PLANTS)
-            # (on any robot piece: each holds some of these tags)
-            return _expand(_expand(_expand(robot, "E_HAT", e, True), "LANES", one, True), "LANE_COPY", "pass", True)
-        noisy = ev is not None and ev.any
-        qm, qdm = (("(EQM[b, ii, k] if noisy else Y[oq + ii * D + k])",
-                    "(EQM[b, ii, D + k] if noisy else Y[oqd + ii * D + k])") if noisy else
-                   ("Y[oq + ii * D + k]", "Y[oqd + ii * D + k]"))
-        lane = _E_HAT.format(e="EB[l_ * D + k]", ed="EDB[l_ * D + k]", qm=qm, qdm=qdm, i="ii",
-                             xh="Y[oxi + ii * 3 * D + k]", vh="Y[oxi + ii * 3 * D + D + k]")
-        nlv = int(self.controller.lane_values)   # into the last nlv * d entries of the law's work
-        off = int(self.controller.work_size) - nlv * self.dof
-        copy = (f"for c_ in range({nlv}):\n    for k in range(D):\n"
-                f"        work[{off} + c_ * D + k] = PB[c_, l_ * D + k]")
-        robot = _expand(robot, "E_HAT", "e[k] = EB[l_ * D + k]\ned[k] = EDB[l_ * D + k]", True)
-        lanes = _expand(_expand(_LANES, "E_HAT_LANE", lane), "FEATURES_LANE",
-                        "true_features(Y, oq + i * D, nl_, FB)" if self.plant.n_features else "pass")
-        return _expand(_expand(robot, "LANES", lanes, True), "LANE_COPY", copy, True)
-
-    def _features(self, lane: bool, ev: Any) -> tuple[str, str, str]:
-        """The robot models' features for robot i (docs/model.md §5): the code before its mass matrices, and the
-        last argument of the true and of the nominal model's laws ("" for a model without features). In a block
-        of lanes (``lane``) the true model's features were computed for the whole block, into FB[:, l_];
-        otherwise they are computed for the robot alone. A nominal model of the true one's kind shares them
-        when it is evaluated at the true angles (no events: qm is q); otherwise it has its own, at qm."""
-        nft, nfn = int(self.plant.n_features), int(self.nominal.n_features)
-        code, ft, fn = [], "", ""
-        if nft:
-            if not lane:
-                code.append("true_features(q, 0, 1, FB)")
-            code.append(f"for f_ in range({nft}):\n    ft[f_] = FB[f_, {'l_' if lane else 0}]")
-            ft = ", ft"
-        if nfn:
-            if nft and type(self.nominal) is type(self.plant) and not (ev is not None and ev.any):
-                fn = ", ft"
-            else:
-                code.append(f"nom_features(qm, 0, 1, FBN)\nfor f_ in range({nfn}):\n    fn[f_] = FBN[f_, 0]")
-                fn = ", fn"
-        return "\n".join(code) or "pass", ft, fn
-
-    def _lanes_block(self, ev: Any) -> str:
-        """The lane law of a block of the layered step loop (its robots i0..i0+nb-1, local state in YL at lq, lqd
-        as robots 0..nb-1, the observer's stage state in Y); "pass" for a controller without one."""
-        feat = "true_features(YL, lq + j0 * D, nl, FB)" if self.plant.n_features else "pass"
-        if not self.has_lanes:
-            return feat
-        qm, qdm = "YL[lq + (j0 + l_) * D + k]", "YL[lqd + (j0 + l_) * D + k]"
-        if ev is not None and ev.any:
-            qm, qdm = f"(EQM[b, ii, k] if noisy else {qm})", f"(EQM[b, ii, D + k] if noisy else {qdm})"
-        lane = _E_HAT.format(e="EB[l_ * D + k]", ed="EDB[l_ * D + k]", qm=qm, qdm=qdm, i="ii",
-                             xh="Y[oxi + ii * 3 * D + k]", vh="Y[oxi + ii * 3 * D + D + k]")
-        return _expand("for l_ in range(nl):\n    ii = i0 + j0 + l_\n    for k in range(D):\n        @E_HAT_LANE@\n"
-                       "ctrl_lanes(PC, EB, EDB, PB, nl * D)\n" + feat, "E_HAT_LANE", lane)
 
     @property
     def has_projection(self) -> bool:
         """True when the controller projects its state back onto a set after every step (law ``project``)."""
         return "project" in type(self.controller).laws and bool(getattr(self.controller, "projects", True))
 
-    def kernel_source(self) -> str:
-        """The generated kernel module (Python source) of this configuration."""
+    def namespace(self) -> dict[str, Any]:
+        """The configuration as the loop's globals (:mod:`cftlab.engine.loop`): sizes, flags, the record's table
+        and the part laws, by the names the loop uses."""
+        from ..engine.compose import sequence
+
         lay = self.layout
         d = lay.dof
-        tmpl = (resources.files("cftlab.engine") / "kernel.tmpl").read_text()
-        ns = self._laws()
-        parts = ", ".join(f"{k} = {getattr(v, 'py_func', v).__module__}.{getattr(v, 'py_func', v).__name__}"
-                          for k, v in ns.items())
-        rec_ctrl = []
-        for b, (_, pos, _) in zip(lay.ctrl_blocks, lay.rec_fields[3:], strict=True):
-            base = f"oc + i * NC + {b.offset}"
-            if b.record == "full":
-                rec_ctrl.append(f"for j in range({b.size}):\n    REC[r, b, i, {pos} + j] = Y[{base} + j]")
-            else:
-                rec_ctrl.append(f"acc = 0.0\nfor j in range({b.size}):\n    v = Y[{base} + j]\n    acc += v * v\n"
-                                f"REC[r, b, i, {pos}] = math.sqrt(acc)")
-        record_robot = _expand(_RECORD_ROBOT, "REC_CTRL", "\n".join(rec_ctrl) or "pass")
-        record = _expand(_RECORD, "RECORD_ROBOT", record_robot)
-        ev = self.events
-        events = ev is not None and ev.any
-
-        def laws(text: str, lane: bool) -> str:   # the features, bias forces, e_hat and the lanes, the events' hooks
-            # (on a robot piece, its local pass or its plant pass: each holds some of these tags)
-            feat, ft, fn = self._features(lane, ev)
-            text = _expand(text, "FEATURES", feat, True).replace("@FT@", ft).replace("@FN@", fn)
-            text = _expand(text, "NOM_BIAS", _bias(self.nominal, "nom", fn), True)
-            text = _expand(text, "TRUE_BIAS", _bias(self.plant, "true", ft), True)
-            nft = int(self.plant.n_features)
-            text = _expand(text, "FEATURES_PLANT",
-                           f"for f_ in range({nft}):\n    ft[f_] = FB[f_, l_]" if nft else "pass", True)
-            return _robot_source(self._lane_source(text, ev), ev)
-
-        robot = laws(_expand(_ROBOT, "LOCAL_PLANT", _LOCAL_PLANT), self.has_lanes)
-        proj = self.has_projection
-        project = "ctrl_project(PC, i, x, oc + i * NC)" if proj else "pass"
-        project_block = "ctrl_project(PC, i, XB, lc + iQ * NC)" if proj else "pass"
-        gather = "if net:\n    gather(PE, b, iv, ts, Y, oxi, indptr, indices, N, 3 * D)" if events else "pass"
-        obs_stages = _expand(_expand(_OBS_STAGES, "OBS_ROBOT", _robot_source(_OBS_ROBOT, ev)), "GATHER", gather)
-        local = _expand(_expand(_LOCAL_PASS, "LOCAL_ROBOT", laws(_LOCAL_ROBOT, True)), "LOCAL_PLANT",
-                        laws(_LOCAL_PLANT, True))
-        local = _expand(_expand(local, "LANES_BLOCK", self._lanes_block(ev)), "EVENTS_LOCAL",
-                        _EVENTS_STAGE + "\nif noisy:\n    "
-                        "measure(PE, b, iv, ts, YL, lq, lqd, i0, i0 + nb, i0, D)" if events else "pass")
-        local = _expand(_expand(local, "RECORD_ROBOT", record_robot), "PROJECT", project_block)
-        local = _expand(local, "BLOCK_TO_X", _BLOCK_TO_X)
-        start, end = "pass", "pass"
-        if events:   # the delay line and the packets (no-ops without delay or loss)
-            start = ("if kk == 0:\n    remember(PE, b, 0, x, oxi, N * 3 * D)\n"
-                     "deliver(PE, b, kk, t0, x, oxi, indptr, indices, N)")
-            end = "remember(PE, b, kk + 1, x, oxi, N * 3 * D)"
-        steps = _expand(_expand(_STEPS, "STEP_START", start), "STEP_END", end)
-        steps = _expand(_expand(steps, "OBS_STAGES", obs_stages), "LOCAL_PASS", local)
-        steps = _expand(steps, "RECORD_LEAD", _RECORD_LEAD)
-        calls = "\n".join(f"    leader_{j}(PL[{j}], t, G)" for j in range(len(self.leaders.laws())))
+        ctrl = type(self.controller).laws
+        pl, nl = self.plant.engine_laws(), self.nominal.engine_laws()
+        nft, nfn = int(self.plant.n_features), int(self.nominal.n_features)
+        events = self.events is not None and self.events.any
         work = int(getattr(self.controller, "work_size", d))
-        src = tmpl.replace("@PARTS@", parts).replace("@D@", str(d)).replace("@NC@", str(lay.nc))
-        src = src.replace("@NW@", str(work)).replace("@NRS@", str(lay.n_rec)).replace("@LANES@", str(LANES))
-        src = src.replace("@NLB@", str(self._nlb)).replace("@LB@", str(LOCAL_BLOCK))
-        src = _expand(src, "LEADER_CALLS", calls)
-        src = _expand(src, "STEPS", steps)
-        src = _expand(src, "ADAPTIVE", _expand(_expand(_ADAPTIVE, "RECORD_AT", _RECORD_AT), "FIRST_STAGE",
-                                               _FIRST_STAGE))
-        src = _expand(_expand(src, "OBS_STAGES", obs_stages), "LOCAL_PASS", local)
-        src = _expand(_expand(src, "GATHER", gather), "OBS_ROBOT", _robot_source(_OBS_ROBOT, ev))
-        src = _expand(src, "ROBOT", robot)
-        src = _expand(src, "RECORD", record)
-        nfb = max(self.plant.n_features, self.nominal.n_features)
-        src = _expand(src, "SCRATCH", _SCRATCH + (_LANE_SCRATCH if self.has_lanes else "")
-                      + (_FEATURE_SCRATCH.replace("@NFB@", str(nfb)) if nfb else ""))
-        src = _expand(src, "PROJECT_ADAPTIVE", "if ctrl_project(PC, i, x, oc + i * NC):\n    moved = True" if proj
-                      else "pass")
-        src = _expand(src, "PROJECT", project)
-        src = src.replace("@LDA@", str(LANES * d)).replace("@NSB@", str(d * (d + 2)))
-        src = src.replace("@NC1@", str(max(lay.nc, 1))).replace("@NW1@", str(max(work, 1))).replace("@D3@", str(3 * d))
+        nlv = int(getattr(self.controller, "lane_values", 0)) if self.has_lanes else 0
+        rec = [(b.offset, b.size, pos, int(b.record != "full"))
+               for b, (_, pos, _) in zip(lay.ctrl_blocks, lay.rec_fields[3:], strict=True)]
+        ns: dict[str, Any] = {
+            "D": d, "NC": lay.nc, "NC1": max(lay.nc, 1), "NW1": max(work, 1), "LANES": LANES, "LD": LANES * d,
+            "LB": LOCAL_BLOCK, "D3": 3 * d, "NSB": d * (d + 2), "HAS_LANES": self.has_lanes, "NLV": max(nlv, 1),
+            "WOFF": work - nlv * d, "NFT": nft, "NFN": nfn, "NFB": max(nft, nfn, 1),
+            "SHARE_FEATURES": bool(nft and nfn and type(self.nominal) is type(self.plant) and not events),
+            "TRUE_HAS_BIAS": self.plant.has_bias_law(), "NOM_HAS_BIAS": self.nominal.has_bias_law(),
+            "EVENTS": events, "PROJECTS": self.has_projection,
+            "REC_TAB": np.array(rec, dtype=np.int64).reshape(-1, 4),
+            "leaders_at": sequence(self.leaders.laws()),
+            "dist_law": type(self.disturbance).laws["disturb"],
+            "obs_law": type(self.observer).laws["observer"],
+            "ctrl_law": ctrl["control"],
+            "act_law": type(self.actuator).laws["actuate"],
+            "true_mass": pl["mass"], "true_gravity": pl["gravity"], "true_solve": pl.get("solve", solve_default),
+            "nom_mass": nl["mass"], "nom_gravity": nl["gravity"],
+            "step_rejected": step_rejected, "step_accepted": step_accepted,
+        }
+        for m, laws in (("true", pl), ("nom", nl)):
+            for k in ("bias", "coriolis", "features"):
+                if k in laws:
+                    ns[f"{m}_{k}"] = laws[k]
+        if self.has_projection:
+            ns["ctrl_project"] = ctrl["project"]
         if self.has_lanes:
-            src = src.replace("@LD@", str(LANES * d)).replace("@NLV@", str(self.controller.lane_values))
-            # every robot loop starts its blocks afresh: inext = -1, ihi = the loop's end
-            src = re.sub(r"(?m)^( *)for i in range\((?:([^,()]+), )?([^,()]+)\):\n\1    ci = cl\[i\]",
-                         lambda m: f"{m.group(1)}inext = -1\n{m.group(1)}i0_ = 0\n{m.group(1)}ihi = {m.group(3)}\n"
-                                   f"{m.group(0)}", src)
-        if events:   # the interval's tables once per stage, before every robot loop
-            src = re.sub(r"(?m)^( *)dist_law\(PD, ts, dist\)$",
-                         lambda m: m.group(0) + "\n" + "\n".join(m.group(1) + ln for ln in _EVENTS_STAGE.splitlines()),
-                         src)
-            # and the neighbour states as received (delay, packets) once per stage and sample
-            src = re.sub(r"(?m)^( *)(for i in range\([^)]*\):\n\1    ci = cl\[i\])",
-                         r"\1if net:\n\1    gather(PE, b, iv, ts, Y, oxi, indptr, indices, N, 3 * D)\n"
-                         r"\1if noisy:\n\1    measure(PE, b, iv, ts, Y, oq, oqd, 0, N, 0, D)\n\1\2", src)
-        return src
+            ns["ctrl_lanes"] = ctrl["lanes"]
+        if events:
+            from ..model import events as ev_laws
+
+            for k in ("interval_at", "measure", "actuate_fault", "gather", "remember", "deliver"):
+                ns[k] = getattr(ev_laws, k)
+        return ns
 
     @cached_property
     def kernel(self) -> Any:
-        """The compiled kernel module (generated and disk-cached on first use)."""
-        from .codegen import load_module
-        from .stack import stack_array
+        """The compiled loop of this configuration (:mod:`cftlab.engine.loop` composed with :meth:`namespace`;
+        compiled on first use of each entry point, and disk-cached)."""
+        from . import loop
+        from .compose import compose
 
-        return load_module(f"loop_d{self.dof}", self.kernel_source(), self._laws(), label=self.label,
-                           extra={"stack_array": stack_array})
+        return compose(loop, self.namespace(), f"loop_d{self.dof}", label=self.label)
 
     @property
     def label(self) -> str:
@@ -1053,14 +371,9 @@ class System:
                 self.nominal.params(), self._event_params())
 
     def _event_params(self, lo: int = 0, hi: int | None = None) -> Any:
-        """The events' tables (a one-interval set without events: the kernel does not read it then)."""
-        if self.events is not None:
-            return self.events.params(lo, hi)
-        if self._no_events is None:
-            from ..model.events import EventSet
-
-            self._no_events = EventSet.empty(self.n_robots, self.dof)
-        return self._no_events.params(0, None)
+        """The events' tables of samples lo..hi-1; None without events (the loop's event code is pruned then, and
+        a call between its compiled functions does not carry the tables' two hundred fields)."""
+        return None if self.events is None else self.events.params(lo, hi)
 
     # ------------------------------------------------------------------ evaluation
     def _check_state(self, X: Arr, what: str) -> None:
@@ -1200,31 +513,32 @@ class System:
         """Length of the layered loop's block work array: q, qd (LOCAL_BLOCK, d) and the controller's state."""
         return LOCAL_BLOCK * (2 * self.layout.dof + self.layout.nc)
 
+    def _chunk_steps(self, S: int, steps: int) -> int:
+        """Steps per chunk of the layered loops: about ROBOTS_CHUNK_WORK / N within ROBOTS_CHUNK_STEPS and
+        ROBOTS_CHUNK_BYTES of the observer's stage states; one with a delay line or packet loss (their state
+        cannot be restored to a chunk's start)."""
+        if self.events is not None and self.events.network:
+            return 1
+        lo_m, hi_m = ROBOTS_CHUNK_STEPS
+        N = self.n_robots
+        return max(1, min(hi_m, max(lo_m, ROBOTS_CHUNK_WORK // N), ROBOTS_CHUNK_BYTES // (8 * S * self.layout.oc),
+                          steps))
+
     def _run_serial(self, X: Arr, k0: int, k1: int, h: float, stride: int, final: bool, hA: Arr, hB: Arr, cc: Arr,
                     REC: Any, RSIG: Any, RLEAD: Arr, FAIL: Any, consts: tuple[Any, ...]) -> None:
-        """The serial loop on the samples of ``X`` with its work arrays, then the record at ``k1`` when ``final``.
-
-        The kernel's loop (``run_serial_core``) runs without reference counting, so it cannot allocate: its work
-        arrays are made here. The record at ``k1`` is one evaluation of every robot (``eval_robots``, compiled once
-        and shared with :meth:`rhs`), made here rather than in the loop so that the loop holds one copy of the
-        robots' laws, not two; called from Python rather than through a compiled wrapper, which would optimise
-        its code again when linking it."""
+        """The serial loop on the samples of ``X`` with its work arrays (``run_serial_core`` runs without reference
+        counting, so it cannot allocate), and the record at ``k1`` when ``final``."""
         k = self.kernel
         lay = self.layout
-        B, n = X.shape
+        _B, n = X.shape
         S, N, d, K = len(hB), lay.n_robots, lay.dof, len(self.leaders)
         SG = np.empty((N, len(SIGNALS), d))
         G = np.zeros((K, 3, d))
-        k.run_serial_core(X, k0, k1, h, stride, hA, hB, cc, REC, RSIG, RLEAD, FAIL, *consts, np.empty((S, n)),
-                          np.empty((1, S, n)), SG, G, np.zeros((1, S, K, 3, d)), np.zeros((1, S, d)),
-                          np.zeros((S + 2, self._nlb)), np.zeros(d))
-        if final and k1 % stride == 0:
-            r = k1 // stride - (k0 + stride - 1) // stride
-            DX = np.empty(n)
-            for b in range(B):
-                if FAIL[b] < 0:
-                    k.eval_robots(0, N, k1 * h, X[b], DX, SG, True, G, np.zeros(d), *consts)
-                    k.record_one(r, b, X[b], SG, G, REC, RSIG, RLEAD, *consts[:5], consts[11])
+        m = self._chunk_steps(S, k1 - k0)
+        no = lay.oc   # the observer's stage states are entries oxi..oc-1: rows of oc entries suffice
+        k.run_serial_core(X, k0, k1, h, stride, final, hA, hB, cc, REC, RSIG, RLEAD, FAIL, *consts, np.empty((S, no)),
+                          np.empty((m, S, no)), SG, np.zeros((m, S, K, 3, d)), np.zeros((m, S, d)),
+                          np.zeros((S + 2, self._nlb)), np.empty(n), G, np.zeros(d))
 
     def spectral_radius(self, t: float, x: Arr, h: float | None = None, iterations: int = 30, seed: int = 0
                         ) -> float:
@@ -1470,15 +784,13 @@ class System:
         T = self.threads()
         K = len(self.leaders)
         no = lay.oc   # the observer's stage states are entries oxi..oc-1: rows of oc entries suffice
-        lo_m, hi_m = ROBOTS_CHUNK_STEPS
-        m = min(hi_m, max(lo_m, ROBOTS_CHUNK_WORK // N), ROBOTS_CHUNK_BYTES // (8 * S * no), k1 - k0)
-        m = max(1, m)
+        m = self._chunk_steps(S, k1 - k0)
         # two sets of the observer's per-step stage arrays: this chunk's (read by the robots) and the next one's
         bufs = [(np.empty((m, S, no)), np.zeros((m, S, K, 3, d)), np.zeros((m, S, d))) for _ in range(2)]
         KS = np.empty((S, no))
         BK = np.empty_like(x)
         SG = np.zeros((N, len(SIGNALS), d))
-        G = np.zeros((K, 3, d))
+        np.zeros((K, 3, d))
         r0 = -(-k0 // stride)
         ox = slice(lay.oxi, lay.oc)
         lb = LOCAL_BLOCK
@@ -1498,12 +810,12 @@ class System:
             return [*bounds, N]
 
         def obs(ka: int, buf: Any) -> float:
-            return k.obs_steps(ka, min(ka + m, k1), h, x, KS, *buf, hA, hB, cc, *consts)
+            return k.obs_steps(0, ka, min(ka + m, k1), h, x, KS, *buf, hA, hB, cc, *consts)
 
         def robots(lo: int, hi: int, ka: int, buf: Any) -> tuple[float, float]:
             t = time.perf_counter()
-            bad = k.local_steps_core(lo, hi, ka, min(ka + m, k1), h, stride, r0, x, BK, *buf, hA, hB, cc, SG, REC,
-                                     RSIG, *consts, np.zeros((S + 2, self._nlb))) if hi > lo else 0.0
+            bad = k.local_steps_core(0, lo, hi, ka, min(ka + m, k1), h, stride, r0, True, x, BK, *buf, hA, hB, cc,
+                                     SG, REC, RSIG, *consts, np.zeros((S + 2, self._nlb))) if hi > lo else 0.0
             return bad, time.perf_counter() - t
 
         obad = obs(k0, bufs[0]) if k1 > k0 else 0.0
@@ -1539,9 +851,10 @@ class System:
                 for kk in range(-(-ka // stride) * stride, kb, stride):
                     RLEAD[kk // stride - r0] = cur[1][kk - ka, 0]
                 obad = nobad
-            if final and k1 % stride == 0:
-                k.eval_robots(0, N, k1 * h, x, np.empty(x.size), SG, True, G, np.zeros(d), *consts)
-                k.record_one(k1 // stride - r0, 0, x, SG, G, REC, RSIG, RLEAD, *consts[:5], consts[11])
+            if final and k1 % stride == 0:   # the serial loop's record of a run of no steps
+                off = k1 // stride - r0
+                self._run_serial(X, k1, k1, h, stride, True, hA, hB, cc, REC[off:], RSIG[off:], RLEAD[off:], FAIL,
+                                 consts)
 
     # ------------------------------------------------------------------ initial state and errors
     def initial_state(self, q0: Arr, qd0: Arr, xi0: Arr | None = None, ctrl0: dict[str, Any] | None = None) -> Arr:

@@ -1,30 +1,24 @@
-"""Generated, disk-cached numba modules: a precise key, verified entries, a visible compile.
-
-The engine composes a kernel per configuration as Python source (see :mod:`cftlab.engine.assemble`). The
-source is compiled *from memory* into a module whose globals are the part laws, with its file name in the
-kernel cache directory; numba's ``cache=True`` stores the machine code beside it, so any later process (a sweep
-worker, a Dask worker, the next ``cftlab run``) loads it without compiling.
+"""The kernel cache: a precise key, verified entries, a visible compile (used by :mod:`cftlab.engine.compose`).
 
 The key
-    The file name hashes the generated source, the versions of Python, numba and llvmlite, and the code of
-    every function the kernel can reach: the laws it names and, transitively, every function, intrinsic and
-    constant their code refers to (user modules included). A function's code is its bytecode, constants and
-    names, not its file: an edit to a docstring, a comment or an unrelated function recompiles nothing, an edit
-    to a helper a law calls recompiles every kernel that calls it.
+    :func:`code_digest` hashes the versions of Python, numba and llvmlite and the code of every function a
+    composed module can reach: its functions, the laws and constants bound in its namespace and, transitively,
+    every function, intrinsic and constant their code refers to (user modules included). A function's code is
+    its bytecode, constants and names, not its file: an edit to a docstring, a comment or an unrelated function
+    recompiles nothing, an edit to a helper a law calls recompiles every kernel that calls it.
 
 The entries are data, never code
-    The ``.py`` file on disk is never executed: the module runs the source generated in this process, and the
-    file exists only so that numba can stamp its cache and tracebacks can show lines. A file whose text differs
-    from the source is rewritten with one warning line. numba's cache entries (``.nbi`` index, ``.nbc`` machine
-    code) are pickles: cftlab writes them with an HMAC-SHA256 tag keyed by a secret that lives outside the
-    cache (``CFTLAB_CACHE_SECRET``, or ``~/.config/cftlab/cache-secret``, created with mode 0600), and checks the
-    tag before unpickling; an entry that fails (tampered, truncated, unreadable, or written under another
-    secret) is compiled again, with one warning line. Processes that share a cache (Dask workers) share the
-    secret through that variable or that file.
+    The cache holds no source: the composed functions are copies of real code in the package. numba's cache
+    entries (``.nbi`` index, ``.nbc`` machine code) are pickles: cftlab writes them with an HMAC-SHA256 tag keyed
+    by a secret that lives outside the cache (``CFTLAB_CACHE_SECRET``, or ``~/.config/cftlab/cache-secret``,
+    created with mode 0600), and checks the tag before unpickling; an entry that fails (tampered, truncated,
+    unreadable, or written under another secret) is compiled again, with one warning line. Processes that share
+    a cache (Dask workers) share the secret through that variable or that file.
 
 The directory
-    ``CFTLAB_CACHE_DIR`` overrides it (default ``~/.cache/cftlab/kernels``). A directory that cannot be created
-    or written (read-only, under a file) is replaced for the process by a fresh temporary one, with a warning.
+    ``CFTLAB_CACHE_DIR`` overrides it (default ``~/.cache/cftlab/kernels``); each configuration's entries are in
+    a subdirectory named by its key. A directory that cannot be created or written (read-only, under a file) is
+    replaced for the process by a fresh temporary one, with a warning.
 
 The compile
     The first compile of a kernel in a process prints ``compiling the kernel for <configuration> (once; cached in
@@ -51,7 +45,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-__all__ = ["cache_dir", "code_digest", "compile_seconds", "load_module"]
+__all__ = ["cache_dir", "code_digest", "compile_seconds"]
 
 _LOADED: dict[str, ModuleType] = {}
 _WARNED: set[str] = set()
@@ -67,7 +61,7 @@ def _warn(text: str) -> None:
 
 
 def cache_dir() -> Path:
-    """Directory of the generated kernels and their numba cache (as configured; see :func:`_usable_dir`)."""
+    """Directory of the kernels' numba cache (as configured; see :func:`_usable_dir`)."""
     root = os.environ.get("CFTLAB_CACHE_DIR")
     if root:
         return Path(root)
@@ -354,57 +348,3 @@ def _monitor() -> _CompileMonitor:
 def compile_seconds() -> float:
     """Seconds this process has spent compiling kernels so far (their entry points, as numba timed them)."""
     return 0.0 if _MONITOR is None else _MONITOR.total
-
-
-# ---------------------------------------------------------------------------------------------------- loading
-def load_module(hint: str, source: str, namespace: dict[str, Any], label: str | None = None,
-                extra: dict[str, Any] | None = None) -> ModuleType:
-    """Compile the generated ``source`` with ``namespace`` injected as globals; cached per process and on disk.
-
-    Parameters
-    ----------
-    hint : str
-        Prefix of the file name (``loop_d2``).
-    source : str
-        The module's text; it is the code that runs, whatever a file of the same name contains.
-    namespace : dict
-        The names the source uses mapped to the law functions: their code, and all it reaches, enters the key.
-    label : str, optional
-        The configuration, for the compile notice.
-    extra : dict, optional
-        Further roots of the key that the source imports itself (the engine's intrinsics).
-    """
-    h = hashlib.sha256(source.encode())
-    h.update(hint.encode())
-    h.update(code_digest({**namespace, **(extra or {})}).encode())
-    key = h.hexdigest()[:20]
-    if key in _LOADED:
-        return _LOADED[key]
-    mon = _monitor()
-    d = _usable_dir()
-    path = d / f"{hint}_{key}.py"
-    try:
-        on_disk: str | None = path.read_text()
-    except (OSError, UnicodeDecodeError):
-        on_disk = None
-    if on_disk != source:
-        if on_disk is not None:
-            _warn(f"cached kernel {path} does not match its key (tampered or truncated); writing it again")
-        fd, tmp = tempfile.mkstemp(dir=d, suffix=".tmp")
-        with os.fdopen(fd, "w") as fh:
-            fh.write(source)
-        os.replace(tmp, path)
-    name = f"{_MODULE_PREFIX}{hint}_{key}"
-    module = ModuleType(name)
-    module.__file__ = str(path)
-    module.__dict__.update(namespace)
-    mon.labels[name] = (label or hint, str(d))
-    sys.modules[name] = module
-    try:
-        exec(compile(source, str(path), "exec"), module.__dict__)
-    except BaseException:
-        sys.modules.pop(name, None)
-        raise
-    _sign_dispatchers(module)
-    _LOADED[key] = module
-    return module

@@ -12,7 +12,7 @@ import math
 
 from .part import law
 
-__all__ = ["computed_torque", "lu_factor_inplace", "lu_solve_inplace", "solve_default", "spd_solve"]
+__all__ = ["add_coriolis", "computed_torque", "lu_factor_inplace", "lu_solve_inplace", "solve_default", "spd_solve"]
 
 
 @law
@@ -43,6 +43,18 @@ def spd_solve(M, b, x, d):
         for k in range(i + 1, d):
             t -= M[k, i] * x[k]
         x[i] = t / M[i, i]
+
+
+@law
+def add_coriolis(C, qd, h):
+    r"""h += C q̇: the bias forces :math:`h=C(q,\dot q)\dot q+g(q)` composed from the Coriolis matrix C and the
+    gravity vector already in h (docs/model.md §5); per entry in the order j = 0, 1, ..."""
+    d = qd.shape[0]
+    for k in range(d):
+        u0 = h[k]
+        for j in range(d):
+            u0 += C[k, j] * qd[j]
+        h[k] = u0
 
 
 @law

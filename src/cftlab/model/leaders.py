@@ -18,6 +18,7 @@ from __future__ import annotations
 import importlib
 import math
 from collections.abc import Callable, Sequence
+from functools import cached_property
 from typing import Annotated, Any, Literal, NamedTuple
 
 import numpy as np
@@ -298,17 +299,6 @@ def resolve_target(key: str, target: str) -> Callable[[float], Any]:
     return func
 
 
-_EVAL_SOURCE = '''
-import numba as nb
-
-
-@nb.njit(cache=True, nogil=True)
-def eval_many(PS, ts, G):
-    for n in range(ts.shape[0]):
-{calls}
-'''
-
-
 class LeaderSet:
     """The K leaders of a scenario (leader k drives cluster k), grouped by kind for the kernel.
 
@@ -401,18 +391,20 @@ class LeaderSet:
     def laws(self) -> list[Any]:
         return [cls.law for cls in self.kind_classes]
 
+    @cached_property
+    def _many(self) -> Any:
+        """The leaders' laws in sequence over many times (:func:`cftlab.engine.evals.leaders_many`)."""
+        from ..engine import compose, evals
+
+        return compose.compose(evals, {"leaders_at": compose.sequence(self.laws())}, "leaders")
+
     def gamma_many(self, ts: NDArray[np.float64]) -> NDArray[np.float64]:
         """:math:`\\gamma_{0,k}(t)` at many times, shape ``(T, K, 3, d)``, from the same compiled laws."""
-        from ..engine.codegen import load_module
-
         ts = np.ascontiguousarray(np.atleast_1d(np.asarray(ts, dtype=float)))
         if self.has_table and (self._table_h is None or ts.max(initial=0.0) > self._table_T + 1e-12):
             self.tabulate(float(ts.max(initial=0.0)), 1e-3 if self._table_h is None else self._table_h)
-        calls = "\n".join(f"        leader_{j}(PS[{j}], ts[n], G[n])" for j in range(len(self.groups)))
-        ns = {f"leader_{j}": f for j, f in enumerate(self.laws())}
-        mod = load_module("leaders", _EVAL_SOURCE.format(calls=calls), ns)
         G = np.zeros((len(ts), self.K, 3, self.dim))
-        mod.eval_many(self.params(), ts, G)
+        self._many.leaders_many(self.params(), ts, G)
         return G
 
     def gamma(self, t: float) -> NDArray[np.float64]:

@@ -24,8 +24,10 @@ evaluate the *same* compiled laws on numpy arrays of shape ``(..., N, d)``. For 
 
 from __future__ import annotations
 
-from typing import ClassVar
+from functools import cached_property
+from typing import Any, ClassVar
 
+import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
@@ -35,21 +37,20 @@ __all__ = ["Robot"]
 
 Arr = NDArray[np.float64]
 
-_EVAL_SOURCE = '''
-import numba as nb
+_TERMS = ("mass", "bias", "coriolis", "gravity")
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
-def eval_terms(P, Q, QD, M, H, G, F):
-    for r in range(Q.shape[0]):
-        @FEATURES@
-        for i in range(Q.shape[1]):
-            mass(P, i, Q[r, i], M[r, i]@F@)
-            @BIAS@
-            gravity(P, i, Q[r, i], G[r, i]@F@)
-'''
-_BIAS_LAW = "bias(P, i, Q[r, i], QD[r, i], H[r, i]@F@)"
-_BIAS_CORIOLIS = """coriolis(P, i, Q[r, i], QD[r, i], H[r, i]@F@)"""
+def _with_features(law: Any, name: str) -> Any:
+    """``law`` (of a model without features) called with the features argument ``f`` last, which it ignores: the
+    engine calls every model's terms the same way (:meth:`Robot.engine_laws`)."""
+    if name in ("mass", "gravity"):
+        def f4(P: Any, i: int, a: Any, b: Any, F: Any) -> None:
+            law(P, i, a, b)
+        return nb.njit(inline="always", nogil=True, error_model="numpy")(f4)
+
+    def f5(P: Any, i: int, a: Any, b: Any, c: Any, F: Any) -> None:
+        law(P, i, a, b, c)
+    return nb.njit(inline="always", nogil=True, error_model="numpy")(f5)
 
 
 class Robot(Part):
@@ -71,10 +72,30 @@ class Robot(Part):
         """True when the model gives the bias forces directly (law ``bias``) rather than ``coriolis``."""
         return "bias" in cls.laws
 
+    @classmethod
+    def engine_laws(cls) -> dict[str, Any]:
+        """The model's laws as the engine calls them: ``mass``, ``bias`` or ``coriolis``, ``gravity`` with the
+        features argument ``f`` last (a model without features gets wrappers that drop it), ``features`` and
+        ``solve`` when the model has them."""
+        out = {}
+        for k, v in cls.laws.items():
+            out[k] = _with_features(v, k) if k in _TERMS and not cls.n_features else v
+        return out
+
+    @cached_property
+    def _terms_kernel(self) -> Any:
+        from ...engine import compose, evals
+
+        laws = self.engine_laws()
+        nf = int(self.n_features)
+        ns = {"mass": laws["mass"], "gravity": laws["gravity"], "HAS_BIAS": self.has_bias_law(), "NF": nf}
+        ns["bias" if self.has_bias_law() else "coriolis"] = laws["bias" if self.has_bias_law() else "coriolis"]
+        if nf:
+            ns["features"] = laws["features"]
+        return compose.compose(evals, ns, f"robot_{self.kind}".replace("-", "_"))
+
     def _terms(self, q: Arr, qd: Arr | None = None) -> tuple[Arr, Arr, Arr]:
         """(M, X, g): X is the bias h for robots with a ``bias`` law, the Coriolis matrix C otherwise."""
-        from ...engine.codegen import load_module
-
         q = np.asarray(q, dtype=float)
         qd = np.zeros_like(q) if qd is None else np.asarray(qd, dtype=float)
         N, d = self.n_robots, self.dof
@@ -88,13 +109,8 @@ class Robot(Part):
         M = np.zeros((Q.shape[0], N, d, d))
         X = np.zeros((Q.shape[0], N, d) if has_bias else (Q.shape[0], N, d, d))
         G = np.zeros((Q.shape[0], N, d))
-        ns = {k: v for k, v in type(self).laws.items() if k in ("mass", "coriolis", "gravity", "bias", "features")}
         nf = int(self.n_features)
-        src = _EVAL_SOURCE.replace("@BIAS@", _BIAS_LAW if has_bias else _BIAS_CORIOLIS)
-        src = src.replace("@FEATURES@", "features(Q[r].reshape(-1), 0, Q.shape[1], F)" if nf else "pass")
-        src = src.replace("@F@", ", F[:, i]" if nf else "")
-        mod = load_module(f"robot_{self.kind}".replace("-", "_"), src, ns)
-        mod.eval_terms(self.params(), Q, QD, M, X, G, np.zeros((max(nf, 1), N)))
+        self._terms_kernel.eval_terms(self.params(), Q, QD, M, X, G, np.zeros((max(nf, 1), N)))
         return M.reshape(*lead, N, d, d), X.reshape(*lead, *X.shape[1:]), G.reshape(*lead, N, d)
 
     def inertia(self, q: Arr) -> Arr:
