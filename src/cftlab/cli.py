@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import sys
 import tempfile
 import time
@@ -1199,6 +1200,76 @@ def claims(seeds: Annotated[str, typer.Option(help="Seeds, e.g. 0-4 or 1,4,7.")]
 
 
 @app.command()
+def view(result: Annotated[Path, typer.Argument(help="A result.nc written by 'cftlab run'.")],
+         port: Annotated[int, typer.Option(help="Port to serve on (0: a free one).")] = 8080,
+         host: Annotated[str, typer.Option(help="Address to listen on: 127.0.0.1 is this machine only; 0.0.0.0 "
+                                                "every interface (anyone who reaches it sees the scene).")]
+         = "127.0.0.1",
+         screenshot: Annotated[Path | None, typer.Option(help="Render one frame in headless Chromium into this "
+                                                         ".png file and exit (no server left running).")] = None,
+         time_: Annotated[float | None, typer.Option("--time", help="Time (s) to show (default: the start).")]
+         = None,
+         size: Annotated[str, typer.Option(help="Screenshot size in pixels, WIDTHxHEIGHT.")] = "1280x800") -> None:
+    """The run as an interactive 3-D scene in the browser (arms, slots, leaders, estimates, a time slider with
+    the events), or one frame of it as a PNG (--screenshot). Needs the viewer extra."""
+    from .errors import CftlabError
+    from .results import Result
+
+    try:
+        from .view import find_chromium, require_viser, scene_data
+
+        require_viser()
+        if not 0 <= port <= 65535:
+            _fail(f"--port = {port}: expected a port number 0..65535 (0: a free one)")
+        m = re.fullmatch(r"(\d+)[xX](\d+)", size.strip())
+        if m is None or not (64 <= int(m.group(1)) <= 8192 and 64 <= int(m.group(2)) <= 8192):
+            _fail(f"--size = {size!r}: expected WIDTHxHEIGHT in pixels, each 64..8192 (e.g. 1280x800)")
+        width, height = int(m.group(1)), int(m.group(2))
+        if time_ is not None and not math.isfinite(time_):
+            _fail(f"--time = {time_}: expected a finite time in seconds")
+        if screenshot is not None:
+            if screenshot.suffix.lower() != ".png":
+                _fail(f"--screenshot = {str(screenshot)!r}: expected a .png file name")
+            _no_symlink(screenshot, "--screenshot")
+            _check_out(screenshot.parent, "--screenshot's directory")
+            find_chromium()
+        res = Result.load(result, lazy=True)
+        data = scene_data(res)
+        t0, t1 = data.span
+        if time_ is not None and not (t0 - 1e-9 <= time_ <= t1 + 1e-9):
+            _fail(f"--time = {time_:g}: outside the run [{t0:g}, {t1:g}] s")
+    except CftlabError as exc:
+        _fail(str(exc))
+    con = _console()
+    if screenshot is not None:
+        from .view import screenshot as render
+
+        try:
+            png = render(data, screenshot, time_, width, height, write=lambda out, png: _write_outputs(
+                out.parent, {out.name: lambda p: p.write_bytes(png)}))
+        except CftlabError as exc:
+            _fail(str(exc))
+        shown = data.times[data.frame(time_ if time_ is not None else t0)]
+        con.print(f"wrote {screenshot} ({width}x{height}, t = {shown:g} s, {len(png) // 1024} KiB)")
+        return
+    from .view import serve
+
+    if host not in ("127.0.0.1", "localhost", "::1"):
+        _console(stderr=True).print(f"[yellow]warning:[/] --host = {host}: the scene is served to every machine that "
+                                    "can reach this address", markup=True, highlight=False, soft_wrap=True)
+
+    def announce(url: str) -> None:
+        con.print(f"serving the 3-D view of {result} at {url} (Ctrl-C stops)", soft_wrap=True)
+        sys.stdout.flush()
+
+    try:
+        serve(data, host, port, time_, announce=announce)
+    except CftlabError as exc:
+        _fail(str(exc))
+    con.print("stopped; the port is released")
+
+
+@app.command()
 def scenarios() -> None:
     """List the packaged scenarios."""
     from .config import load_scenario, packaged_scenarios
@@ -1226,7 +1297,7 @@ def _one_line_warning(message: Any, category: type[Warning], filename: str, line
 # sys.modules makes importlib report them missing), unless --allow-python lets a scenario's own modules run,
 # which may want them. sweep, rerun and study keep Dask.
 NO_DASK_COMMANDS = frozenset({"run", "check", "figures", "animate", "compare", "summary", "bounds", "converge",
-                              "claims", "scenarios"})
+                              "claims", "scenarios", "view"})
 
 
 def _hide_dask(argv: list[str]) -> None:
