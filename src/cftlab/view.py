@@ -541,8 +541,11 @@ class Viewer:
         page cannot ask this server to publish the scene)."""
         from viser import _messages
 
-        server.gui.configure_theme(show_share_button=False, control_layout="fixed", control_width="medium",
-                                   show_logo=False)
+        server.gui.configure_theme(show_share_button=False, show_logo=False)
+        if hasattr(server.gui, "main_panel"):   # the panel docked at the right: the scene is not under it
+            server.gui.main_panel.dock_right()
+        else:  # pragma: no cover - viser before main_panel
+            server.gui.configure_theme(show_share_button=False, show_logo=False, control_layout="fixed")
         ws = server._websock_server
         for m in (_messages.ShareUrlRequest, _messages.ShareUrlDisconnect):
             if m in ws._incoming_handlers:
