@@ -68,6 +68,7 @@ nav:
   - How-to guides:
       - howto/index.md
       - URDF arms: howto/urdf.md
+      - The 3-D view in the browser: howto/viewer.md
       - Faults and events: howto/faults.md
       - Writing your own part: howto/extending.md
       - Sweeps and studies: howto/sweeps.md
