@@ -104,6 +104,18 @@ def test_long_runs_are_thinned_to_the_slider(result_path):
     assert len(d.times) <= 31 and d.times[0] == 0.0 and d.times[-1] == pytest.approx(1.0)
 
 
+def test_a_stopped_run_is_viewed_up_to_its_last_state(result_path, tmp_path):
+    from cftlab.results import write_netcdf
+
+    ds = Result.load(result_path).ds.copy(deep=True)
+    ds["q"][ds["time"] > 0.6] = np.nan             # a diverged run's record: NaN after its last finite state
+    ds.attrs.update(status="diverged", last_time=0.7)
+    write_netcdf(ds, tmp_path / "partial.nc")
+    d = view.scene_data(Result.load(tmp_path / "partial.nc"))
+    assert d.times[-1] == pytest.approx(0.6) and np.isfinite(d.q).all()
+    assert d.slot.shape == d.q.shape and d.estimate.shape == d.q.shape and len(d.max_e) == len(d.times)
+
+
 @pytest.mark.parametrize("links", [2, 3])
 def test_planar_poses_match_mujoco(links):
     """The drawn links are where MuJoCo puts the same arm: the body frames and the tip, random angles."""
@@ -188,6 +200,29 @@ def test_the_page_draws_and_the_slider_moves_the_arms(data):
         second = png(b.screenshot())
         moved = (np.abs(canvas(second) - canvas(first)).sum(axis=2) > 60).sum()
         assert moved > 500, f"only {moved} pixels of the canvas changed"
+        # play, then pause: the time advances while playing (and wraps at the end), stays when paused
+        button = ("(() => { const b = [...document.querySelectorAll('button')].find(e => e.innerText.trim() === "
+                  "'%s'); const r = b.getBoundingClientRect(); return [r.left + r.width / 2, r.top + r.height / 2];"
+                  " })()")
+        b.click(*b.evaluate(button % "play"))
+        end = time.monotonic() + HANG
+        while not v.playing and time.monotonic() < end:
+            time.sleep(0.05)
+        seen = {v.j}
+        while len(seen) < 5 and time.monotonic() < end:
+            seen.add(v.j)
+            time.sleep(0.02)
+        assert len(seen) >= 5, "playing did not move the time"
+        end = time.monotonic() + HANG
+        while "pause" not in b.evaluate("document.body.innerText") and time.monotonic() < end:
+            time.sleep(0.05)
+        b.click(*b.evaluate(button % "pause"))
+        while v.playing and time.monotonic() < end:
+            time.sleep(0.05)
+        assert not v.playing
+        j = v.j
+        time.sleep(0.3)
+        assert v.j == j
 
 
 def test_cli_screenshot(result_path, tmp_path):
@@ -295,6 +330,15 @@ def test_errors_are_one_line_with_exit_codes(result_path, tmp_path):
         out = cli(args)
         assert out.code == 2, (args, out.err)
         assert out.one_line_error().startswith("error: " + msg), (args, out.err)
+    damaged = tmp_path / "damaged.nc"
+    damaged.write_bytes(result_path.read_bytes())
+    import netCDF4
+
+    with netCDF4.Dataset(damaged, "r+") as nc:
+        nc.setncattr("seed", 7)                  # edited after cftlab wrote it: the checksum no longer matches
+    out = cli(["view", str(damaged)])
+    assert out.code == 2 and "the variables do not match the checksum" in out.one_line_error()
+    damaged.unlink()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["other.nc"]   # nothing written
     out = cli(["view", r, "--screenshot", str(tmp_path / "x.png")], env={"CFTLAB_CHROMIUM": "/no/such/chromium"})
     assert out.code == 2 and out.one_line_error() == "error: CFTLAB_CHROMIUM = '/no/such/chromium': no such program"

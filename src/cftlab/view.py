@@ -341,6 +341,11 @@ def scene_data(res: Any, max_frames: int = MAX_FRAMES) -> SceneData:
         raise ViewerError(f"result: {n} robots; the viewer draws at most {MAX_ROBOTS} (a scene of more arms is "
                           "not readable); view a smaller run")
     t_all = np.asarray(ds["time"].values, float)
+    if str(ds.attrs.get("status", "complete")) != "complete":   # a stopped run: the part it recorded
+        try:
+            t_all = t_all[t_all <= float(ds.attrs.get("last_time")) + 1e-12]
+        except (TypeError, ValueError):
+            pass
     if len(t_all) == 0 or not np.all(np.isfinite(t_all)):
         raise ResultError("result: the time coordinate is empty or not finite; nothing to view")
     stride = max(1, math.ceil(len(t_all) / max_frames))
@@ -348,6 +353,12 @@ def scene_data(res: Any, max_frames: int = MAX_FRAMES) -> SceneData:
     if idx[-1] != len(t_all) - 1:
         idx = np.append(idx, len(t_all) - 1)
     q = np.asarray(ds["q"].isel(time=idx).values, float)
+    finite = np.all(np.isfinite(q.reshape(len(idx), -1)), axis=1)
+    if not finite[0]:
+        raise ResultError("result: q holds values that are not finite from the start; nothing to view")
+    if not finite.all():   # a diverged run's partial record: up to its last finite state
+        idx = idx[: int(np.argmin(finite))]
+        q = q[: len(idx)]
     x0 = np.asarray(ds["x0"].isel(time=idx).values, float)
     r = np.asarray(ds["offsets"].values, float)
     leaders = [str(x) for x in ds["leader"].values] if "leader" in ds.coords else [str(k + 1) for k in range(
@@ -363,8 +374,6 @@ def scene_data(res: Any, max_frames: int = MAX_FRAMES) -> SceneData:
     if "e" in ds:
         e = np.asarray(ds["e"].isel(time=idx).values, float)
         max_e = np.nanmax(np.abs(e.reshape(len(idx), -1)), axis=1)
-    if not np.all(np.isfinite(q)):
-        raise ResultError("result: q holds values that are not finite (a diverged run?); nothing to view")
     units = json.loads(ds.attrs.get("joint_units", '["rad"]')) if isinstance(ds.attrs.get("joint_units"), str) \
         else ["rad"]
     unit = ", ".join(dict.fromkeys(units)) or "rad"
