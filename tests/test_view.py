@@ -284,6 +284,13 @@ def test_server_serves_the_page_only_and_stops_on_ctrl_c(result_path, tmp_path):
         assert r.code == 2
         assert r.one_line_error() == (f"error: --port = {port}: already in use on 127.0.0.1 (another program listens "
                                       "there); choose another --port, or --port 0 for a free one")
+        # a page is connected (its websocket open) when Ctrl-C comes
+        import viser
+        from websockets.sync.client import connect
+
+        page = connect(url.replace("http://", "ws://"), max_size=None, open_timeout=HANG,
+                       subprotocols=[f"viser-v{viser.__version__}"])
+        page.recv(timeout=HANG)                # the scene starts arriving
     finally:
         proc.send_signal(signal.SIGINT)
         rc = proc.wait(timeout=HANG)

@@ -327,8 +327,26 @@ def _cluster_colors(cluster_of: NDArray[np.int64]) -> NDArray[np.uint8]:
 
 
 def scene_data(res: Any, max_frames: int = MAX_FRAMES) -> SceneData:
-    """The scene of a :class:`~cftlab.results.Result` (raises :class:`ResultError` / :class:`ViewerError` with
-    one line when it cannot be drawn)."""
+    """The scene of a result, computed once.
+
+    Parameters
+    ----------
+    res : Result
+        A :class:`~cftlab.results.Result` (``Result.load(path, lazy=True)`` reads only what is drawn).
+    max_frames : int
+        At most this many slider positions: the recorded times, thinned evenly (the last one kept).
+
+    Returns
+    -------
+    SceneData
+
+    Raises
+    ------
+    ResultError
+        A variable the scene needs is missing, or nothing finite is recorded.
+    ViewerError
+        A robot model without geometry here, or more than :data:`MAX_ROBOTS` robots.
+    """
     ds = res.ds
     res.check_variables(("q", "x0", "offsets", "cluster"), "cftlab view")
     sc = res.scenario
@@ -361,8 +379,6 @@ def scene_data(res: Any, max_frames: int = MAX_FRAMES) -> SceneData:
         q = q[: len(idx)]
     x0 = np.asarray(ds["x0"].isel(time=idx).values, float)
     r = np.asarray(ds["offsets"].values, float)
-    leaders = [str(x) for x in ds["leader"].values] if "leader" in ds.coords else [str(k + 1) for k in range(
-        x0.shape[1])]
     cl = np.asarray(ds["cluster"].values)
     labels = list(ds["leader"].values) if "leader" in ds.coords else list(dict.fromkeys(cl.tolist()))
     cluster_of = np.array([labels.index(c) for c in cl], np.int64)
@@ -415,8 +431,9 @@ def scene_data(res: Any, max_frames: int = MAX_FRAMES) -> SceneData:
             events.append((float(a), float(b), f"E{k + base}: {text}"))
     data = SceneData(title=str(ds.attrs.get("scenario_name", "")), model=model, times=t_all[idx], q=q, slot=slot,
                      leader=x0, estimate=est, max_e=max_e, unit=unit,
-                     robots=[str(x) for x in ds["robot"].values], clusters=leaders, cluster_of=cluster_of,
-                     colors=_cluster_colors(cluster_of), bases=bases, leader_bases=leader_bases,
+                     robots=[str(x) for x in ds["robot"].values], clusters=[str(c) for c in labels],
+                     cluster_of=cluster_of, colors=_cluster_colors(cluster_of), bases=bases,
+                     leader_bases=leader_bases,
                      leader_arm=leader_arm, arms=arms, events=events)
     data.paths = _paths(data)
     return data
@@ -425,7 +442,6 @@ def scene_data(res: Any, max_frames: int = MAX_FRAMES) -> SceneData:
 def _paths(data: SceneData) -> dict[str, Arr]:
     """Tip paths (P, M, 3): the slots', the estimates', the leaders' and the arms' own."""
     T, N, _ = data.q.shape
-    K = data.leader.shape[1]
     p = max(50, min(PATH_POINTS, 20000 // max(1, N)))
     sel = np.unique(np.linspace(0, T - 1, min(p, T)).astype(int))
     who = np.arange(N)
@@ -440,7 +456,6 @@ def _paths(data: SceneData) -> dict[str, Arr]:
            "arms": tips(data.q, who, data.bases)}
     if data.estimate is not None:
         out["estimates"] = tips(data.estimate, who, data.bases)
-    del K
     return out
 
 
@@ -937,8 +952,26 @@ def draw_in(browser: HeadlessBrowser, viewer: Viewer) -> None:
 
 def screenshot(data: SceneData, out: Path, t: float | None = None, width: int = 1280, height: int = 800,
                write: Callable[[Path, bytes], None] | None = None) -> bytes:
-    """Render the scene at time ``t`` (default: the start) in headless Chromium; the PNG bytes (also written
-    to ``out`` by ``write(out, png)`` or directly)."""
+    """Render the page at one time in headless Chromium (a server on a free loopback port for the occasion).
+
+    Parameters
+    ----------
+    data : SceneData
+        From :func:`scene_data`.
+    out : Path
+        The PNG file to write.
+    t : float, optional
+        Time shown (s); default the start.
+    width, height : int
+        Page size in pixels.
+    write : callable, optional
+        ``write(out, png)`` instead of writing the file directly (the command line writes atomically).
+
+    Returns
+    -------
+    bytes
+        The PNG.
+    """
     binary = find_chromium()
     with Viewer(data, "127.0.0.1", 0) as v:
         if t is not None:
@@ -955,7 +988,20 @@ def screenshot(data: SceneData, out: Path, t: float | None = None, width: int = 
 
 def serve(data: SceneData, host: str = "127.0.0.1", port: int = 8080, t: float | None = None,
           announce: Callable[[str], None] = print) -> None:
-    """Serve the scene until Ctrl-C (or SIGTERM); the port is released when this returns."""
+    """Serve the scene until Ctrl-C (or SIGTERM); the port is released when this returns.
+
+    Parameters
+    ----------
+    data : SceneData
+        From :func:`scene_data`.
+    host, port : str, int
+        Where to listen (port 0: a free one). :class:`ViewerError` when the port is taken or the host is not an
+        address of this machine.
+    t : float, optional
+        Time shown first (s).
+    announce : callable
+        Called with the page's address once the server listens.
+    """
     import signal
 
     v = Viewer(data, host, port).start()
