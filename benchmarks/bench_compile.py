@@ -101,14 +101,14 @@ class SMCParams(NamedTuple):
 
 
 @cft.law
-def smc_law(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
-    d = q.shape[0]
+def smc_law(P, i, t, y, est, nom, own, out):
+    d = y.q.shape[0]
     for k in range(d):
-        s[k] = ed[k] + P.lam * e[k]
-        work[k] = ah[k] - P.lam * ed[k]
-        nn[k] = 0.0
-        tau1[k] = -P.k * math.tanh(s[k] / P.width)
-    computed_torque(M0, h0, work, tau2)
+        out.s[k] = y.ed[k] + P.lam * y.e[k]
+        own.work[k] = est.a[k] - P.lam * y.ed[k]
+        out.net[k] = 0.0
+        out.tau1[k] = -P.k * math.tanh(out.s[k] / P.width)
+    computed_torque(nom.M, nom.h, own.work, out.tau2)
 
 
 class SMCController(Part):

@@ -230,15 +230,15 @@ class NanParams(NamedTuple):
 
 
 @cft.law
-def nan_law(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
-    d = q.shape[0]
+def nan_law(P, i, t, y, est, nom, own, out):
+    d = y.q.shape[0]
     for k in range(d):
-        s[k] = e[k]
-        nn[k] = 0.0
-        tau1[k] = -100.0 * e[k] - 20.0 * ed[k]
-        tau2[k] = h0[k] if t < P.t_bad else math.nan   # a singular law: NaN from t_bad on
-    for k in range(c.shape[0]):
-        dc[k] = 0.0
+        out.s[k] = y.e[k]
+        out.net[k] = 0.0
+        out.tau1[k] = -100.0 * y.e[k] - 20.0 * y.ed[k]
+        out.tau2[k] = nom.h[k] if t < P.t_bad else math.nan   # a singular law: NaN from t_bad on
+    for k in range(own.x.shape[0]):
+        own.dx[k] = 0.0
 
 
 class NanController(Part):

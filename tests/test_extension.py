@@ -30,15 +30,15 @@ class PIDParams(NamedTuple):
 
 
 @cft.law
-def pid_law(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
-    d = q.shape[0]
+def pid_law(P, i, t, y, est, nom, own, out):
+    d = y.q.shape[0]
     for k in range(d):
-        work[k] = ah[k] - P.kp * e[k] - P.kd * ed[k] - P.ki * c[k]
-        dc[k] = e[k]
-        s[k] = ed[k] + (P.kp / P.kd) * e[k]
-        nn[k] = 0.0
-        tau1[k] = 0.0
-    computed_torque(M0, h0, work, tau2)  # h0 + M0 @ work, the engine's shared helper
+        own.work[k] = est.a[k] - P.kp * y.e[k] - P.kd * y.ed[k] - P.ki * own.x[k]
+        own.dx[k] = y.e[k]
+        out.s[k] = y.ed[k] + (P.kp / P.kd) * y.e[k]
+        out.net[k] = 0.0
+        out.tau1[k] = 0.0
+    computed_torque(nom.M, nom.h, own.work, out.tau2)  # h0 + M0 @ work, the engine's shared helper
 
 
 class PIDController(Part):
@@ -96,15 +96,15 @@ def test_unknown_plugin_is_a_named_error(tmp_path):
 
 
 @cft.law
-def allocating_law(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
-    tmp = np.zeros(q.shape[0])   # not allowed: the kernel loops run without numba's reference counting
-    for k in range(q.shape[0]):
-        tmp[k] = -P.kp * e[k]
-        dc[k] = 0.0
-        s[k] = e[k]
-        nn[k] = 0.0
-        tau1[k] = tmp[k]
-        tau2[k] = 0.0
+def allocating_law(P, i, t, y, est, nom, own, out):
+    tmp = np.zeros(y.q.shape[0])   # not allowed: the kernel loops run without numba's reference counting
+    for k in range(y.q.shape[0]):
+        tmp[k] = -P.kp * y.e[k]
+        own.dx[k] = 0.0
+        out.s[k] = y.e[k]
+        out.net[k] = 0.0
+        out.tau1[k] = tmp[k]
+        out.tau2[k] = 0.0
 
 
 class AllocatingController(PIDController):
@@ -124,7 +124,8 @@ def test_a_law_that_allocates_is_a_one_line_error(tmp_path):
 
     sc = cft.load_scenario("paper", ["controller.kind=test-allocating", "simulation.t_end=0.01"])
     pattern = (r"the closed loop's kernel does not compile at tests/test_extension\.py:\d+ "
-               r"\(tmp = np\.zeros\(q\.shape\[0\]\)\): No implementation of function .*zeros.*must not allocate arrays")
+               r"\(tmp = np\.zeros\(y\.q\.shape\[0\]\)\): No implementation of function .*zeros.*"
+               r"must not allocate arrays")
     with pytest.raises(ConfigError, match=pattern):
         cft.simulate(sc, seed=0, progress=False)
     path = tmp_path / "alloc.toml"

@@ -36,13 +36,13 @@ class {cls}Params(NamedTuple):
 
 
 @cft.law
-def {law}(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
-    for k in range(q.shape[0]):
-        work[k] = ah[k] - P.kp * e[k] - P.kd * ed[k]
-        s[k] = e[k]
-        nn[k] = 0.0
-        tau1[k] = 0.0
-    computed_torque(M0, h0, work, tau2)
+def {law}(P, i, t, y, est, nom, own, out):
+    for k in range(y.q.shape[0]):
+        own.work[k] = est.a[k] - P.kp * y.e[k] - P.kd * y.ed[k]
+        out.s[k] = y.e[k]
+        out.net[k] = 0.0
+        out.tau1[k] = 0.0
+    computed_torque(nom.M, nom.h, own.work, out.tau2)
 
 
 class {cls}(Part):
@@ -353,20 +353,20 @@ def test_a_law_is_checked_when_it_is_registered():
     from cftlab.errors import ConfigError
 
     @cft.law
-    def calls_helper(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
-        for k in range(q.shape[0]):
-            tau1[k] = _helper(e[k])
+    def calls_helper(P, i, t, y, est, nom, own, out):
+        for k in range(y.q.shape[0]):
+            out.tau1[k] = _helper(y.e[k])
 
     @cft.law
-    def unknown_name(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
-        for k in range(q.shape[0]):
-            tau1[k] = no_such_gain * e[k]  # noqa: F821
+    def unknown_name(P, i, t, y, est, nom, own, out):
+        for k in range(y.q.shape[0]):
+            out.tau1[k] = no_such_gain * y.e[k]  # noqa: F821
 
     @cft.law
     def short(P, i, t):
         pass
 
-    def not_a_law(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
+    def not_a_law(P, i, t, y, est, nom, own, out):
         pass
 
     here = r"tests/test_first_hour\.py:\d+"
@@ -375,8 +375,8 @@ def test_a_law_is_checked_when_it_is_registered():
                             r"with @cft\.law$"),
              (unknown_name, rf"law control = '.*unknown_name' \(.*{here}\): name 'no_such_gain' is not defined "
                             rf"\(.*{here}\)$"),
-             (short, r"takes 3 parameters \(P, i, t\); expected 17: control\(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, "
-                     r"tau1, tau2, s, nn, work\)$"),
+             (short, r"takes 3 parameters \(P, i, t\); expected 8: control\(P, i, t, y, est, nom, own, "
+                     r"out\)$"),
              (not_a_law, r"law control = '.*not_a_law' .* is a plain Python function; decorate it with @cft\.law$")]
     for fn, pattern in cases:
         with pytest.raises(ConfigError, match=r"^controller 'fh-bad': " + pattern if fn is not short else pattern):

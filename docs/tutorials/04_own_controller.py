@@ -17,21 +17,26 @@
 #
 # ## The law's arguments
 #
-# `control(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work)` is called for robot `i` at
-# time `t`:
+# `control(P, i, t, y, est, nom, own, out)` is called for robot `i` (0-based) at time `t` with named
+# arguments (NamedTuples of arrays, `cftlab.engine.contract`), read by field:
 #
-# | argument | shape | meaning |
-# |---|---|---|
-# | `P` | NamedTuple | the part's `params()` |
-# | `q`, `qd` | (d,) | the robot's measured joint positions and velocities |
-# | `e`, `ed` | (d,) | local errors ê = q − r − x̂ and ė̂ = q̇ − v̂, on the observer's estimates |
-# | `ah` | (d,) | the observer's estimate â of the leader's acceleration |
-# | `M0`, `h0` | (d, d), (d,) | the nominal model's mass matrix and bias forces C₀q̇ + g₀ at q, q̇ |
-# | `c`, `dc` | (n_c,) | the controller's own state (its blocks, flattened) and its derivative, to write |
-# | `tau1`, `tau2` | (d,) | outputs: τ = τ₁ + τ₂ (recorded separately; HFNA's robust and equivalent parts) |
-# | `s` | (d,) | output: the sliding variable (recorded as `s`) |
-# | `nn` | (d,) | output: the network's estimate K̂ᵀφ (0 for a controller without one) |
-# | `work` | (work_size,) | scratch space: a law must not allocate arrays |
+# | argument | fields | shape | meaning |
+# |---|---|---|---|
+# | `P` | yours | NamedTuple | the part's `params()` |
+# | `y` | `q`, `qd` | (d,) | the robot's measured joint positions and velocities |
+# | | `e`, `ed` | (d,) | local errors ê = q − r − x̂ and ė̂ = q̇ − v̂, on the observer's estimates |
+# | `est` | `x`, `v`, `a` | (d,) | the observer's estimates x̂, v̂, â of the cluster leader's state |
+# | `nom` | `M`, `C`, `g`, `h` | (d, d), (d, d), (d,), (d,) | the nominal model at the measured state: M₀, C₀, g₀ and h₀ = C₀q̇ + g₀ |
+# | `own` | `x`, `dx` | (n_c,) | the controller's own state (its blocks, flattened) and its derivative, to write |
+# | | `work` | (work_size,) | scratch space: a law must not allocate arrays |
+# | | `lane` | (lane_values, d) | the robot's values from the controller's lane law (no rows without one) |
+# | `out` | `tau1`, `tau2` | (d,) | outputs: τ = τ₁ + τ₂ (recorded separately) |
+# | | `s` | (d,) | output: the sliding variable (recorded as `s`) |
+# | | `net` | (d,) | output: a learned model's part of τ (0 for a controller without one; ε = F − net is recorded) |
+#
+# `nom.C` and `nom.g` are those of the robot model when it has `coriolis` and `gravity` laws (the two- and
+# three-link arms); a controller that needs them from a URDF arm (which gives only h₀) declares
+# `nominal_terms = ("M", "C", "g")`: g₀ is then computed too, and C₀ is refused in one line.
 #
 # The law writes into the arrays it is given. The kernel loops run without numba's reference counting, so
 # `np.zeros(...)` inside a law is a compile error; the error names the law's file and line.
@@ -78,15 +83,16 @@ class SMCParams(NamedTuple):
 
 
 @cft.law
-def smc_law(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
-    d = q.shape[0]
+def smc_law(P, i, t, y, est, nom, own, out):
+    d = y.q.shape[0]
+    s, z, v = out.s, own.x, own.work
     for j in range(d):
-        s[j] = ed[j] + P.lam * e[j]
-        dc[j] = s[j]                                    # z' = s: the state block
-        work[j] = ah[j] - P.lam * ed[j]                 # reference acceleration
-        tau1[j] = -P.K * s[j] - P.k * math.tanh(s[j] / P.phi) - P.ki * c[j]
-        nn[j] = 0.0
-    computed_torque(M0, h0, work, tau2)                 # tau2 = h0 + M0 @ work
+        s[j] = y.ed[j] + P.lam * y.e[j]
+        own.dx[j] = s[j]                                # z' = s: the state block
+        v[j] = est.a[j] - P.lam * y.ed[j]               # reference acceleration
+        out.tau1[j] = -P.K * s[j] - P.k * math.tanh(s[j] / P.phi) - P.ki * z[j]
+        out.net[j] = 0.0
+    computed_torque(nom.M, nom.h, v, out.tau2)          # tau2 = h0 + M0 @ v
 
 
 class SMCController(Part):

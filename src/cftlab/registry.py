@@ -127,8 +127,7 @@ def _register_packaged() -> None:
 # ----------------------------------------------------------------------------- checks at registration
 #: the parameters of each law a part may give, by part and law name (a robot law with features takes ``f`` last)
 LAW_SIGNATURES: dict[str, dict[str, tuple[str, ...]]] = {
-    "controller": {"control": ("P", "i", "t", "q", "qd", "e", "ed", "ah", "M0", "h0", "c", "dc", "tau1", "tau2", "s",
-                               "nn", "work"),
+    "controller": {"control": ("P", "i", "t", "y", "est", "nom", "own", "out"),
                    "project": ("P", "i", "x", "o"), "lanes": ("P", "E", "ED", "OUT", "n")},
     "robot": {"mass": ("P", "i", "q", "M"), "coriolis": ("P", "i", "q", "qd", "C"), "bias": ("P", "i", "q", "qd", "h"),
               "gravity": ("P", "i", "q", "G"), "solve": ("P", "i", "M", "b", "x"), "features": ("Q", "lo", "n", "F")},

@@ -168,6 +168,7 @@ def build_system(sc: Any, check_graph: bool = True) -> Any:
                     FixedTimeObserver(sc.observer), ctrl, Actuator(sc.actuator), dist, s.integrator, record, events,
                     damping=s.damping)
     system.scenario_name, system.controller_kind = sc.name, sc.controller.kind
+    system.check_nominal_terms()
     return system
 
 

@@ -311,14 +311,16 @@ class System:
         events = self.events is not None and self.events.any
         work = int(getattr(self.controller, "work_size", d))
         nlv = int(getattr(self.controller, "lane_values", 0)) if self.has_lanes else 0
+        wants = self.check_nominal_terms()
         rec = [(b.offset, b.size, pos, int(b.record != "full"))
                for b, (_, pos, _) in zip(lay.ctrl_blocks, lay.rec_fields[3:], strict=True)]
         ns: dict[str, Any] = {
             "D": d, "NC": lay.nc, "NC1": max(lay.nc, 1), "NW1": max(work, 1), "LANES": LANES, "LD": LANES * d,
-            "LB": LOCAL_BLOCK, "D3": 3 * d, "NSB": d * (d + 2), "HAS_LANES": self.has_lanes, "NLV": max(nlv, 1),
-            "WOFF": work - nlv * d, "NFT": nft, "NFN": nfn, "NFB": max(nft, nfn, 1),
+            "LB": LOCAL_BLOCK, "D3": 3 * d, "NSB": d * (d + 2), "HAS_LANES": self.has_lanes, "NLV": nlv,
+            "NLV1": max(nlv, 1), "NFT": nft, "NFN": nfn, "NFB": max(nft, nfn, 1),
             "SHARE_FEATURES": bool(nft and nfn and type(self.nominal) is type(self.plant) and not events),
             "TRUE_HAS_BIAS": self.plant.has_bias_law(), "NOM_HAS_BIAS": self.nominal.has_bias_law(),
+            "NOM_GRAVITY": "g" in wants,
             "EVENTS": events, "PROJECTS": self.has_projection,
             "REC_TAB": np.array(rec, dtype=np.int64).reshape(-1, 4),
             "leaders_at": sequence(self.leaders.laws()),
@@ -344,6 +346,16 @@ class System:
             for k in ("interval_at", "measure", "actuate_fault", "gather", "remember", "deliver"):
                 ns[k] = getattr(ev_laws, k)
         return ns
+
+    def check_nominal_terms(self) -> set[str]:
+        """The nominal model's terms the controller asks for apart (``nominal_terms``: ``C``, ``g``); a Coriolis
+        matrix from a model that has no coriolis law is refused in one line."""
+        wants = set(getattr(self.controller, "nominal_terms", ()))
+        if "C" in wants and self.nominal.has_bias_law():
+            raise ConfigError(f"controller.kind = {self.controller_kind or type(self.controller).__name__!r} needs "
+                              f"the nominal model's Coriolis matrix C0, and robots.model = "
+                              f"{getattr(self.nominal, 'kind', '?')!r} gives only h0 = C0 q' + g0 (no coriolis law)")
+        return wants
 
     @cached_property
     def kernel(self) -> Any:

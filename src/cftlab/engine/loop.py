@@ -42,6 +42,7 @@ import math
 import numpy as np
 
 from .compose import entry, inline, stage, unbound
+from .contract import Estimates, Measured, Nominal, Output, Own
 from .linalg import add_coriolis
 from .stack import stack_array
 
@@ -60,14 +61,15 @@ LB = 32          # robots per block of the layered step loop
 D3 = 3           # 3 D
 NSB = 3          # D (D + 2): what the plant's signals need from the controller's pass, per lane
 HAS_LANES = False   # the controller has a lane law (ctrl_lanes)
-NLV = 1          # lane values per joint ...
-WOFF = 0         # ... copied into the controller's work from this entry
+NLV = 0          # its values per joint (0 without one) ...
+NLV1 = 1         # ... and max(NLV, 1), the rows of their scratch
 NFT = 0          # features of the true model (0: none) ...
 NFN = 0          # ... and of the nominal model
 NFB = 1          # max(NFT, NFN, 1)
 SHARE_FEATURES = False   # the nominal model uses the true model's features (same kind, same angles)
 TRUE_HAS_BIAS = False    # the true model has a bias law (else coriolis and gravity)
 NOM_HAS_BIAS = False
+NOM_GRAVITY = False      # a nominal model with a bias law also gives g0 (the controller asks for it)
 EVENTS = False   # the scenario has events (docs/model.md §12)
 PROJECTS = False   # the controller projects its state after every step (ctrl_project)
 REC_TAB = np.zeros((0, 4), dtype=np.int64)   # per controller block: offset, size, position in the record, norm?
@@ -91,13 +93,25 @@ def true_bias_forces(P, i, q, qd, h, C, f):
 
 
 @inline
-def nom_bias_forces(P, i, q, qd, h, C, f):
-    """h0 = C0(q, qd) qd + g0(q) of the nominal model (see :func:`true_bias_forces`)."""
+def nom_terms(P, i, q, qd, h, C, g, f):
+    """The nominal model's C0(q, qd), g0(q) and h0 = C0 qd + g0 (:class:`cftlab.engine.contract.Nominal`): from
+    its coriolis and gravity laws; a model with a bias law gives h0, g0 when asked (NOM_GRAVITY), and NaN for
+    what it does not give."""
     if NOM_HAS_BIAS:
         nom_bias(P, i, q, qd, h, f)
+        for k in range(D):
+            for j in range(D):
+                C[k, j] = math.nan
+        if NOM_GRAVITY:
+            nom_gravity(P, i, q, g, f)
+        else:
+            for k in range(D):
+                g[k] = math.nan
     else:
         nom_coriolis(P, i, q, qd, C, f)
-        nom_gravity(P, i, q, h, f)
+        nom_gravity(P, i, q, g, f)
+        for k in range(D):
+            h[k] = g[k]
         add_coriolis(C, qd, h)
 
 
@@ -264,6 +278,7 @@ def local_stage(b, i0, nb, iq0, ts, YL, lq, lqd, lc, DL, Y, G, dist, wsig, SG, o
     e = stack_array(D, 0)
     ed = stack_array(D, 0)
     hn = stack_array(D, 0)
+    gn = stack_array(D, 0)
     ht = stack_array(D, 0)
     tau1 = stack_array(D, 0)
     tau2 = stack_array(D, 0)
@@ -284,7 +299,7 @@ def local_stage(b, i0, nb, iq0, ts, YL, lq, lqd, lc, DL, Y, G, dist, wsig, SG, o
     SB = stack_array(LANES, NSB)
     EB = stack_array(LD, 0)
     EDB = stack_array(LD, 0)
-    PB = stack_array(NLV, LD)
+    PB = stack_array(NLV1, LD)
     FB = stack_array(NFB, LANES)
     ft = stack_array(NFB, 0)
     FBN = stack_array(NFB, 1)
@@ -353,14 +368,12 @@ def local_stage(b, i0, nb, iq0, ts, YL, lq, lqd, lc, DL, Y, G, dist, wsig, SG, o
                     for f_ in range(NFN):
                         fn[f_] = FBN[f_, 0]
             nom_mass(PN, i, qm, M0, fnv)
-            nom_bias_forces(PN, i, qm, qdm, hn, C0, fnv)
+            nom_terms(PN, i, qm, qdm, hn, C0, gn, fnv)
             for j in range(NC):
                 cst[j] = YL[lc + iQ * NC + j]
-            if HAS_LANES:   # this robot's lane values into the last entries of the law's work
-                for c_ in range(NLV):
-                    for k in range(D):
-                        work[WOFF + c_ * D + k] = PB[c_, l_ * D + k]
-            ctrl_law(PC, i, ts, qm, qdm, e, ed, ah, M0, hn, cst, dcs, tau1, tau2, s, nn, work)
+            # the named arguments of the law (cftlab.engine.contract; its lane values: no rows without a lane law)
+            ctrl_law(PC, i, ts, Measured(qm, qdm, e, ed), Estimates(xh, vh, ah), Nominal(M0, C0, gn, hn),
+                     Own(cst, dcs, work, PB[:NLV, l_ * D:l_ * D + D]), Output(tau1, tau2, s, nn))
             for j in range(NC):
                 DL[lc + iQ * NC + j] = dcs[j]
             for k in range(D):

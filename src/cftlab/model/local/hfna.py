@@ -150,33 +150,37 @@ def lanes(P, E, ED, OUT, n):
 
 
 @law
-def control(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
-    """Eq. (6) for robot i at time t. State ``c`` = (K_hat row-major (m, d), varpi_hat).
+def control(P, i, t, y, est, nom, own, out):
+    """Eq. (6) for robot i at time t (the named arguments: :mod:`cftlab.engine.contract`). State ``own.x`` =
+    (K_hat row-major (m, d), varpi_hat); ``own.lane`` holds this robot's values from :func:`lanes` (s_hat,
+    N o s_hat, the terms of v other than a_hat, sgn(s_hat)).
 
-    ``work`` (3d + m + d^2 + 3d): v of tau_2 then y_i, phi, N o s_hat, a copy of H_i0 for the Cholesky solve,
-    then, in its last ``LANE_VALUES`` d entries, this robot's values from :func:`lanes` (filled by the kernel).
+    ``own.work`` (3d + m + d^2): v of tau_2 then y_i, phi, N o s_hat, a copy of H_i0 for the Cholesky solve.
     """
+    q, qd = y.q, y.qd
+    c, dc, work, pre = own.x, own.dx, own.work, own.lane
+    tau1, tau2, s, nn = out.tau1, out.tau2, out.s, out.net
+    M0 = nom.M
     d = q.shape[0]
     m = P.m
     ns = work[d + m:d + m + d]
-    pre = work[work.shape[0] - LANE_VALUES * d:]
     for k in range(d):
-        s[k] = pre[k]
-        ns[k] = pre[d + k]
-        work[k] = ah[k] + pre[2 * d + k]
-    computed_torque(M0, h0, work, tau2)
+        s[k] = pre[0, k]
+        ns[k] = pre[1, k]
+        work[k] = est.a[k] + pre[2, k]
+    computed_torque(M0, nom.h, work, tau2)
     if P.compensation:
         features(P.rbf, q, qd, work, d)
-        y = work[:d]
+        yv = work[:d]
         if P.lyapunov:  # y = H0^-1 (N o s_hat)
             Mc = work[2 * d + m:2 * d + m + d * d].reshape((d, d))
             for k in range(d):
                 for j in range(d):
                     Mc[k, j] = M0[k, j]
-            spd_solve(Mc, ns, y, d)
+            spd_solve(Mc, ns, yv, d)
         else:
             for k in range(d):
-                y[k] = s[k]
+                yv[k] = s[k]
         vp = c[m * d]
         gain = P.beta[i] + vp
         acc = 0.0
@@ -185,8 +189,8 @@ def control(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
             for j in range(m):
                 tk += c[j * d + k] * work[d + j]
             nn[k] = tk
-            tau1[k] = -tk - gain * (smooth(y[k], P.mode, P.width) if P.lyapunov else pre[3 * d + k])
-            acc += abs(y[k])
+            tau1[k] = -tk - gain * (smooth(yv[k], P.mode, P.width) if P.lyapunov else pre[3, k])
+            acc += abs(yv[k])
         if t < P.t_adapt:  # adaptation not started
             for j in range(m * d + 1):
                 dc[j] = 0.0
@@ -197,7 +201,7 @@ def control(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
             a1p = P.alpha1 * work[d + j]
             for k in range(d):
                 cj = c[j * d + k]
-                g = a1p * y[k] - P.leakage * cj
+                g = a1p * yv[k] - P.leakage * cj
                 dc[j * d + k] = g
                 kk += cj * cj
                 kd += cj * g
@@ -210,7 +214,7 @@ def control(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
     else:
         for k in range(d):
             nn[k] = 0.0
-            tau1[k] = -P.beta[i] * pre[3 * d + k]
+            tau1[k] = -P.beta[i] * pre[3, k]
         for j in range(m * d + 1):
             dc[j] = 0.0
 
@@ -270,7 +274,7 @@ class HFNAController(Part):
 
     @property
     def work_size(self) -> int:
-        return 3 * self.dof + self.rbf.n_neurons + self.dof * self.dof + LANE_VALUES * self.dof
+        return 3 * self.dof + self.rbf.n_neurons + self.dof * self.dof
 
     def params(self) -> HFNAParams:
         c = self.cfg

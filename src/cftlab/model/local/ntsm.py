@@ -55,16 +55,18 @@ class NTSMParams(NamedTuple):
 
 
 @law
-def control(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
-    """NTSM law for robot i (no controller state); ``work`` holds d scratch."""
-    d = q.shape[0]
+def control(P, i, t, y, est, nom, own, out):
+    """NTSM law for robot i (no controller state; the named arguments: :mod:`cftlab.engine.contract`);
+    ``own.work`` holds d scratch."""
+    d = y.q.shape[0]
+    s, work = out.s, own.work
     for k in range(d):
-        s[k] = e[k] + sigp(ed[k], P.p_s) / P.gamma
-        work[k] = ah[k] - P.gamma * P.q_over_p * sigp(ed[k], P.p_eq)
-        nn[k] = 0.0
-    computed_torque(M0, h0, work, tau2)
+        s[k] = y.e[k] + sigp(y.ed[k], P.p_s) / P.gamma
+        work[k] = est.a[k] - P.gamma * P.q_over_p * sigp(y.ed[k], P.p_eq)
+        out.net[k] = 0.0
+    computed_torque(nom.M, nom.h, work, out.tau2)
     for k in range(d):
-        tau1[k] = -P.gain * smooth(s[k], P.mode, P.width)
+        out.tau1[k] = -P.gain * smooth(s[k], P.mode, P.width)
 
 
 class NTSMController(Part):

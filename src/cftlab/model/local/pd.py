@@ -32,14 +32,14 @@ class PDParams(NamedTuple):
 
 
 @law
-def control(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
-    """PD law for robot i (no controller state)."""
-    d = q.shape[0]
-    computed_torque(M0, h0, ah, tau2)
+def control(P, i, t, y, est, nom, own, out):
+    """PD law for robot i (no controller state; the named arguments: :mod:`cftlab.engine.contract`)."""
+    d = y.q.shape[0]
+    computed_torque(nom.M, nom.h, est.a, out.tau2)
     for k in range(d):
-        tau1[k] = -P.kp * e[k] - P.kd * ed[k]
-        s[k] = ed[k] + (P.kp / P.kd) * e[k]
-        nn[k] = 0.0
+        out.tau1[k] = -P.kp * y.e[k] - P.kd * y.ed[k]
+        out.s[k] = y.ed[k] + (P.kp / P.kd) * y.e[k]
+        out.net[k] = 0.0
 
 
 class PDController(Part):
