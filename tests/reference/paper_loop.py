@@ -222,6 +222,7 @@ class ReferenceLoop:
                      + self.obs_n[3] / (self.obs_eta.min() * (self.obs_n[3] - self.obs_n[2])))
         self.t_adapt = float(start)
         self.khat_max = c.get("khat_max")
+        self.khat_boundary_tol = float(c.get("khat_boundary_tol", 1e-9))   # on the bound from (1 - tol) khat_max^2
         self.varpi_max = c.get("varpi_max")
         self.compensation = self.kind in ("hfna", "smc-sign")
         pd, nt = c.get("pd", {}), c.get("ntsm", {})
@@ -341,7 +342,7 @@ class ReferenceLoop:
                     if self.khat_max is not None:
                         nk2 = (K * K).sum(axis=(1, 2))
                         inner = (K * dK).sum(axis=(1, 2))
-                        out = (nk2 >= float(self.khat_max) ** 2) & (inner > 0)
+                        out = (nk2 >= (1 - self.khat_boundary_tol) * float(self.khat_max) ** 2) & (inner > 0)
                         dK = np.where(out[:, None, None], dK - K * (inner / np.where(out, nk2, 1.0))[:, None, None],
                                       dK)
                     if self.varpi_max is not None:

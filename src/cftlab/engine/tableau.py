@@ -4,12 +4,14 @@ A step is :math:`Y_s=x+h\sum_{p<s}a_{sp}k_p`, :math:`k_s=f(t+c_sh,Y_s)`, :math:`
 the generated kernel runs this loop for any table here. Fixed-step methods: ``rk4``, ``heun``, ``euler`` (stage
 times :math:`c_s\in\{0,\tfrac12,1\}`, so ``python`` leaders can be tabulated on the half-step grid) and the
 stabilised second-order ``rkcS`` with S = 2..20 stages (:func:`rkc`, docs/model.md §Integration), whose real
-stability interval grows as :math:`0.65\,S^2`.
+stability interval grows as :math:`0.65\,S^2` (:func:`stability_limit`, from the Chebyshev closed form of the
+stability polynomial, :func:`rkc_polynomial`).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 
@@ -19,7 +21,8 @@ from numpy.typing import NDArray
 from .part import law
 
 __all__ = ["ADAPTIVE", "LINEARLY_IMPLICIT", "TABLEAUX", "EmbeddedTableau", "RosenbrockTableau", "Tableau",
-           "fixed_tableau", "integrator_names", "n_steps", "rkc", "stability_function", "stability_limit",
+           "fixed_tableau", "integrator_names", "n_steps", "rkc", "rkc_coefficients", "rkc_polynomial",
+           "stability_function", "stability_limit",
            "step_accepted", "step_rejected"]
 
 
@@ -32,10 +35,19 @@ class Tableau:
     b: NDArray[np.float64]
     c: NDArray[np.float64]
     order: int
+    damping: float | None = None   # RKC's damping epsilon (the rkcS tables only)
 
     @property
     def stages(self) -> int:
         return len(self.b)
+
+    def stability(self, z: complex | NDArray[np.complex128]) -> NDArray[np.complex128]:
+        r""":math:`R(z)=1+z\,b^{\mathsf T}(I-zA)^{-1}\mathbf 1`: the Chebyshev closed form for RKC
+        (:func:`rkc_polynomial`), else the explicit table's sum of monomials (few stages)."""
+        z = np.asarray(z, dtype=complex)
+        if self.damping is not None:
+            return rkc_polynomial(self.stages, z, self.damping)
+        return _polynomial(self.A, self.b, z)
 
 
 def _t(name: str, A: list[list[float]], b: list[float], c: list[float], order: int) -> Tableau:
@@ -57,10 +69,16 @@ def rkc(s: int, damping: float = RKC_DAMPING) -> Tableau:
     :math:`x_{new}=Y_s`, where :math:`\tilde\mu_1=b_1w_1`, :math:`\mu_j=2b_jw_0/b_{j-1}`,
     :math:`\nu_j=-b_j/b_{j-2}`, :math:`\tilde\mu_j=2b_jw_1/b_{j-1}`, :math:`\tilde\gamma_j=-a_{j-1}\tilde\mu_j`.
     Every :math:`Y_j-Y_0` is linear in :math:`hF_0..hF_{j-1}`; its coefficients are the table's rows.
-    Its stability polynomial is :math:`a_s+b_sT_s(w_0+w_1z)`: at most 1 in modulus on :math:`[-\beta(s),0]`
-    with :math:`\beta(s)\approx\tfrac23(s^2-1)(1-\tfrac{2}{15}\epsilon)`, and about :math:`1-\epsilon/3` at
-    its local maxima away from 0, which keeps a thin strip around the real axis inside the region (damping
-    :math:`\epsilon=2/13`). :func:`stability_limit` computes :math:`\beta(s)` from the table (when first asked).
+    Its stability polynomial is :math:`R(z)=a_s+b_sT_s(w_0+w_1z)` (:func:`rkc_polynomial`, evaluated in that
+    closed form). On the negative real axis :math:`|R|\le1` up to :math:`\beta(s)`: for even s where
+    :math:`T_s(w_0+w_1z)` is back at :math:`T_s(w_0)`, :math:`\beta=2w_0/w_1`; for odd s where :math:`R=-1`,
+    :math:`\beta=\big(w_0+\cosh(\operatorname{arccosh}((1+a_s)/b_s)/s)\big)/w_1`. For small damping
+    :math:`\beta(s)\approx\tfrac23(s^2-1)(1-\tfrac{2}{15}\epsilon)` (41.14 against the exact 41.22 for s = 8 at
+    :math:`\epsilon=2/13`; at :math:`\epsilon=4` it gives 19.6 against 30.18: no formula for large damping).
+    Between 0 and :math:`-\beta(s)` the local maxima of :math:`|R|` are :math:`a_s+b_s<1` (0.964 for s = 2 down
+    to 0.951 for s = 20 at :math:`\epsilon=2/13`; the often quoted :math:`1-\epsilon/3=0.9487` is only their
+    limit for large s and small :math:`\epsilon`), which keeps a thin strip around the real axis inside the
+    region. :func:`stability_limit` finds :math:`\beta(s)` on the closed form (when first asked).
     """
     if s < 2:
         raise ValueError(f"rkc: s = {s}: expected at least 2 stages")
@@ -84,20 +102,50 @@ def rkc(s: int, damping: float = RKC_DAMPING) -> Tableau:
         alpha[j, j - 1] += mut
         alpha[j, 0] -= a[j - 1] * mut
     A = alpha[:s].copy()
-    return Tableau(f"rkc{s}", A, alpha[s].copy(), A.sum(axis=1), 2)
+    return Tableau(f"rkc{s}", A, alpha[s].copy(), A.sum(axis=1), 2, float(damping))
 
 
-def _real_limit(A: NDArray[np.float64], b: NDArray[np.float64], upto: float) -> float:
+def rkc_coefficients(s: int, damping: float = RKC_DAMPING) -> tuple[float, float, float, float]:
+    r"""``(w0, w1, a_s, b_s)`` of the s-stage RKC method (:func:`rkc`): :math:`w_0=1+\epsilon/s^2`,
+    :math:`w_1=T_s'(w_0)/T_s''(w_0)`, :math:`b_s=T_s''(w_0)/T_s'(w_0)^2`, :math:`a_s=1-b_sT_s(w_0)`, with
+    :math:`T_s` and its derivatives at :math:`w_0\ge1` from the Chebyshev three-term recurrence (stable there)."""
+    if s < 2:
+        raise ValueError(f"rkc: s = {s}: expected at least 2 stages")
+    w0 = 1 + damping / s**2
+    t0, t1, d0, d1, dd0, dd1 = 1.0, w0, 0.0, 1.0, 0.0, 0.0
+    for _ in range(2, s + 1):
+        t0, t1, d0, d1, dd0, dd1 = (t1, 2 * w0 * t1 - t0, d1, 2 * t1 + 2 * w0 * d1 - d0, dd1,
+                                    4 * d1 + 2 * w0 * dd1 - dd0)
+    b = dd1 / d1**2
+    return w0, d1 / dd1, 1 - b * t1, b
+
+
+def rkc_polynomial(s: int, z: complex | NDArray[np.complex128], damping: float = RKC_DAMPING
+                   ) -> NDArray[np.complex128]:
+    r"""The stability polynomial :math:`R(z)=a_s+b_sT_s(w_0+w_1z)` of the s-stage RKC method (:func:`rkc`),
+    evaluated in the Chebyshev closed form :math:`T_s(x)=\cosh(s\operatorname{arccosh}x)`
+    (:math:`=\cos(s\arccos x)` on [-1, 1]).
+
+    The Butcher table's sum of monomials :math:`1+\sum_kz^kb^{\mathsf T}A^{k-1}\mathbf 1` (:func:`_polynomial`)
+    cancels terms of size :math:`|z|^k` with alternating signs and loses accuracy as s grows (3e-2 off at s = 20
+    inside the stability interval); the closed form is accurate to round-off for every s.
+    """
+    w0, w1, a, b = rkc_coefficients(s, damping)
+    x = w0 + w1 * np.asarray(z, dtype=complex)
+    return a + b * np.cosh(s * np.arccosh(x))
+
+
+def _real_limit(R: Callable[[NDArray[np.complex128]], NDArray[np.complex128]], upto: float) -> float:
     """Largest x <= ``upto`` with |R(-y)| <= 1 for every 0 <= y <= x: the first exit of a scan of 2000
     intervals, refined by bisection to 1e-9 relative."""
     ys = np.linspace(0.0, upto, 2001)
-    out = np.nonzero(np.abs(_polynomial(A, b, -ys)) > 1 + 1e-12)[0]
+    out = np.nonzero(np.abs(R(-ys + 0j)) > 1 + 1e-12)[0]
     if not out.size:
         return float(upto)
     lo, hi = float(ys[out[0] - 1]), float(ys[out[0]])
     while hi - lo > 1e-9 * hi:
         mid = 0.5 * (lo + hi)
-        if abs(_polynomial(A, b, np.array([-mid]))[0]) > 1 + 1e-12:
+        if abs(R(np.array([-mid + 0j]))[0]) > 1 + 1e-12:
             hi = mid
         else:
             lo = mid
@@ -105,7 +153,8 @@ def _real_limit(A: NDArray[np.float64], b: NDArray[np.float64], upto: float) -> 
 
 
 def _polynomial(A: NDArray[np.float64], b: NDArray[np.float64], z: NDArray[np.complex128]) -> NDArray[np.complex128]:
-    """R(z) = 1 + z b^T (I - z A)^{-1} 1 for an explicit table: sum_k z^k b^T A^(k-1) 1 (A is nilpotent)."""
+    """R(z) = 1 + z b^T (I - z A)^{-1} 1 for an explicit table: sum_k z^k b^T A^(k-1) 1 (A is nilpotent).
+    Accurate for the few stages of rk4, heun, euler and the embedded pairs; RKC uses its closed form."""
     z = np.asarray(z, dtype=complex)
     out = np.ones_like(z)
     v = np.ones(len(b))
@@ -313,7 +362,7 @@ def stability_limit(name: str, damping: float | None = None) -> float:
 def _fixed_limit(name: str, damping: float | None) -> float:
     """A fixed-step table's limit, from its stability polynomial (computed once, on first use)."""
     t = fixed_tableau(name, damping)
-    return _real_limit(t.A, t.b, 0.8 * t.stages**2 + 2)
+    return _real_limit(t.stability, 0.8 * t.stages**2 + 2)
 
 
 def integrator_names() -> str:
@@ -335,8 +384,7 @@ def stability_function(name: str, z: complex | NDArray[np.complex128], damping: 
         S = t.stages
         A, b = t.A[:S, :S], t.b[:S]
     else:
-        t = fixed_tableau(name, damping)
-        A, b = t.A, t.b
+        return fixed_tableau(name, damping).stability(np.atleast_1d(np.asarray(z, dtype=complex)))
     return _polynomial(A, b, np.atleast_1d(np.asarray(z, dtype=complex)))
 
 

@@ -19,7 +19,11 @@ With :math:`a=m_3/n_3-m_4/n_4` and every power taken with the parity rule (docs/
 :math:`\mathrm{sgn}(\hat s_i)` by :math:`\mathrm{sgn}(y_i)` in :math:`\tau_{i,1}` (docs/model.md §6.7). Options
 (docs/model.md §6.7): adaptation frozen for :math:`t<t_a` (``adapt_start``, a time or ``"Te"``), and the
 projection of :math:`\hat K_i` onto :math:`\|\hat K_i\|_F\le K_{\max}` and of :math:`\hat\varpi_i` onto
-:math:`\hat\varpi_i\le\varpi_{\max}`. For positive odd integers the parities are fixed:
+:math:`\hat\varpi_i\le\varpi_{\max}`. The projection of :math:`\dot{\hat K}_i` acts when
+:math:`\|\hat K_i\|_F^2\ge(1-\epsilon_K)K_{\max}^2` and :math:`\langle\hat K_i,\dot{\hat K}_i\rangle>0`
+(``khat_boundary_tol`` :math:`=\epsilon_K`, default 1e-9): the post-step projection leaves
+:math:`\|\hat K_i\|_F` at :math:`K_{\max}` to round-off, and with the exact test (:math:`\epsilon_K=0`)
+round-off decided at every stage whether the projection acted. For positive odd integers the parities are fixed:
 :math:`a` has an even reduced numerator (:math:`|\hat e|^a`, so :math:`D_i>0`), :math:`a-1`, :math:`n_4/m_4`,
 :math:`(2m_4-n_4)/m_4`, :math:`m_3/n_3`, :math:`m_4/n_4` odd ones (``sig``), and :math:`(n_4-m_4)/m_4` an even
 one; the law uses :math:`\mathrm{sig}(w)^{n_4/m_4}=w|w|^{(n_4-m_4)/m_4}` and
@@ -73,6 +77,7 @@ class HFNAConfig(Config):
     update_law: Literal["paper", "lyapunov"] = "paper"
     adapt_start: NonNeg | Literal["Te"] = 0.0
     khat_max: PosFloat | None = None
+    khat_boundary_tol: Annotated[float, Field(ge=0, lt=1e-3, allow_inf_nan=False)] = 1e-9
     varpi_max: PosFloat | None = None
     rbf: RBFConfig = Field(default_factory=RBFConfig)
 
@@ -112,6 +117,7 @@ class HFNAParams(NamedTuple):
     n4m4: float           # n4/m4
     t_adapt: float        # adaptation frozen for t < t_adapt
     khat_max: float       # projection bound of ||K_hat||_F (inf: off)
+    khat_on: float        # (1 - khat_boundary_tol) khat_max^2: K_hat counts as on the bound from here
     varpi_max: float      # projection bound of varpi_hat (inf: off)
     mode: int             # sgn implementation: 0 tanh, 1 sat, 2 sign
     width: float          # boundary layer
@@ -201,7 +207,7 @@ def control(P, i, t, q, qd, e, ed, ah, M0, h0, c, dc, tau1, tau2, s, nn, work):
                 dc[j * d + k] = g
                 kk += cj * cj
                 kd += cj * g
-        if kk >= P.khat_max * P.khat_max and kd > 0.0:  # projection onto ||K||_F <= khat_max
+        if kk >= P.khat_on and kd > 0.0:  # projection onto ||K||_F <= khat_max (on the bound to round-off)
             f = kd / kk
             for j in range(m * d):
                 dc[j] -= f * c[j]
@@ -278,6 +284,8 @@ class HFNAController(Part):
                           (c.n4 - c.m4) / c.m4, c.m3 / c.n3, c.m4 / c.n4, float(c.alpha1), float(c.alpha2),
                           float(c.leakage), c.update_law == "lyapunov", c.n4 / c.m4, self.t_adapt,
                           math.inf if c.khat_max is None else float(c.khat_max),
+                          math.inf if c.khat_max is None
+                          else (1.0 - float(c.khat_boundary_tol)) * float(c.khat_max) ** 2,
                           math.inf if c.varpi_max is None else float(c.varpi_max), MODES[self.sign],
                           float(c.boundary_layer), self.compensation,
                           self.beta, self.rbf.n_neurons, self.rbf.n_neurons * self.dof, self.rbf.params())
