@@ -363,7 +363,8 @@ def test_explicit_initial_state_errors():
 # ------------------------------------------------------------------ convergence check
 def test_converge_command_and_run_convergence(tmp_path):
     r = CliRunner().invoke(app, ["converge", "paper", "--set", "simulation.t_end=1.0", "--set", "simulation.dt=2e-4",
-                                 "--no-progress", "--out", str(tmp_path / "c")], env={"COLUMNS": "200"})
+                                 "--factor", "2", "--no-progress", "--out", str(tmp_path / "c")],
+                           env={"COLUMNS": "200"})
     assert r.exit_code == 0, r.output
     res = json.loads((tmp_path / "c" / "convergence.json").read_text())
     assert res["refinement"] == {"kind": "step", "base": {"dt": 2e-4}, "refined": {"dt": 1e-4}}

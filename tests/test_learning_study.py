@@ -46,21 +46,3 @@ def test_learning_study_refuses_a_different_grid_in_the_same_directory(tmp_path)
     bad = CliRunner().invoke(app, [*ARGS, "--out", str(out)])
     assert bad.exit_code == 2 and "holds a different sweep" in bad.output
 
-
-def test_claims_command_measures_both_regimes():
-    """``cftlab claims`` (one seed): 7 claims x 2 regimes; the compensation claim flips between the regimes.
-
-    A regression check of the verdicts on seed 0 (the README table uses seeds 0-4)."""
-    r = CliRunner().invoke(app, ["claims", "--seeds", "0", "--markdown"])
-    assert r.exit_code == 0, r.output
-    rows = [line for line in r.output.splitlines() if line.startswith("| ") and "---" not in line][1:]
-    assert len(rows) == 14
-    verdict = {}
-    for row in rows:
-        claim, _, regime, _, v = (c.strip() for c in row.strip("| ").split(" | "))
-        verdict[(claim, regime.strip("`"))] = v.strip("*")
-    assert verdict[("compensation gives a smaller tracking error", "paper")] == "not reproduced"
-    assert verdict[("compensation gives a smaller tracking error", "paper-learning")] == "reproduced"
-    assert verdict[("ϖ̂_i stays bounded", "paper")] == "not reproduced"
-    assert verdict[("ϖ̂_i stays bounded", "paper-learning")] == "reproduced"
-    assert verdict[("all \\|e_i\\| within ±0.1 by about 4.5 s", "paper")] == "reproduced"

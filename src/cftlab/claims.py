@@ -1,128 +1,615 @@
-r"""The paper's claims (Figs. 5-11 and the text), measured: ``cftlab claims``, the claims table of docs/claims.md.
+r"""The paper's claims (Figs. 5-11 and the text) as statements of probability: ``cftlab claims`` (docs/claims.md).
 
-Each claim is measured in two regimes, the packaged ``paper`` scenario (the paper's gains) and
-``paper-learning`` (designed gains, docs/model.md §6.7). Both run ``hfna`` and ``ft-no-compensation``,
-recorded at every step and averaged over the seeds. A claim counts as *reproduced* when its measured
-criterion holds; the criteria are written in :data:`CRITERIA`. Nothing here is a stored number: the
-table is computed on every call.
+Each claim is measured in two regimes, the packaged ``paper`` scenario (the paper's gains) and ``paper-learning``
+(designed gains, docs/model.md §6.7), over ``N`` samples of a documented uncertainty distribution. A sample
+draws, from its seed (:func:`cftlab.sweep.sample_seeds`):
+
+* the initial state, uniformly from ``initial.q`` and ``initial.qd`` (``numpy.random.default_rng(seed)``, as
+  every run does);
+* the nominal model's error, the disturbance's phases and the graph's weights from the scenario's
+  ``[uncertainty]`` table (:class:`cftlab.config.schema.UncertaintyCfg`; ``numpy.random.default_rng([seed, 1])``,
+  a stream of its own), within Assumptions 1-2 (:func:`perturbation`).
+
+On that perturbed system :func:`sample_task` runs every controller variant a claim is judged against
+(:data:`VARIANTS`) and reduces each run, at full recorded resolution, to the numbers of :data:`CRITERIA`. Each
+claim's criterion is then evaluated per sample; ``k`` of ``N`` samples meet it. The success probability gets a
+95 % Wilson score interval (:func:`wilson`; :func:`clopper_pearson` is the exact alternative), and the verdict
+(:func:`verdict`) is *reproduced* when the interval's lower end is at least :data:`THRESHOLD` (the claim holds on
+at least 90 % of the distribution), *not reproduced* when its upper end is below it, else *inconclusive*.
+
+Labels say what a verdict rests on:
+
+* *holds by design*: the criterion is enforced by a designed mechanism of the regime (the projection of
+  :math:`\hat K` onto :math:`\|\hat K\|_F\le K_{\max}`; the leakage of :math:`\hat\varpi`), named in the row;
+* every comparison names its baseline, and is also made against the fair ones: the robust term alone with the
+  matched gain :math:`\beta+\max\hat\varpi` (this sample's), with the paper's :math:`\beta=50`, and the
+  ablations :math:`\alpha_1=0` (no learning) and :math:`\alpha_2=0` (no adaptive bound);
+* a verdict that rests on the tanh boundary layer (a [D] substitution for the paper's sign, docs/model.md §10)
+  says so, and the same criterion with the exact sign in both controllers is given beside it.
+
+The samples are a seeded, resumable sweep per regime (:func:`cftlab.sweep.run_sweep` with ``task``), on local
+processes or a Dask scheduler; the numbers do not depend on either.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["CRITERIA", "REGIMES", "claims_table", "markdown", "measure"]
+__all__ = ["CONFIDENCE", "CRITERIA", "INTERVAL", "REGIMES", "THRESHOLD", "VARIANTS", "claims_by_size",
+           "claims_table", "clopper_pearson", "markdown", "perturbation", "plot_sizes", "sample_task", "verdict",
+           "wilson"]
 
 REGIMES = ("paper", "paper-learning")
-KINDS = ("hfna", "ft-no-compensation")
+THRESHOLD = 0.9      # a claim is reproduced when it holds on at least this fraction of the distribution
+CONFIDENCE = 0.95
+INTERVAL = "Wilson score"
+PAPER_BETA = 50.0    # the paper's robust gain (eq. (6))
+AFTER = 5.0          # s: the windows of the steady-state metrics (learning_metrics)
+BAND_BY = 4.5        # s: Fig. 7's entry into ±0.1
+ERROR_RATIO = 0.5    # "smaller tracking error": RMS e ratio at most this
+SMOOTH_RATIO = 0.9   # "smoother torque": TV(tau) ratio at most this
+# the exact sign chatters at the step by construction: its runs use a fixed step (the scenario's if it has one)
+EXACT_SIGN_STEP = {"simulation.integrator": "rk4", "simulation.dt": 5e-4}
+
 CRITERIA = {
-    "observer": "max over seeds of the observer settling time (max |x̃|, |ṽ|, |ã| < 1e-2) <= T_e (eq. (15))",
-    "band": "every seed: all |e_i| inside ±0.1 rad for good by 4.5 s (Fig. 7)",
-    "error": "mean RMS e after 5 s, hfna / ft-no-compensation <= 0.5 (Fig. 11, text)",
-    "smooth": "mean torque total variation per second and robot after 5 s, hfna / ft-no-compensation <= 0.9 "
+    "observer": "observer settling time (max |x̃|, |ṽ|, |ã| < 1e-2) <= T_e (eq. (15))",
+    "band": f"all |e_i| inside ±0.1 rad for good by {BAND_BY} s (Fig. 7)",
+    "error": f"RMS e after {AFTER:g} s, hfna / baseline <= {ERROR_RATIO} (Fig. 11, text)",
+    "smooth": f"torque total variation per second and robot after {AFTER:g} s, hfna / baseline <= {SMOOTH_RATIO} "
               "(Fig. 11)",
     "eps": "RMS ε over the last 5 s <= 0.05 RMS F and <= 0.5 of RMS ε over 5-10 s (Fig. 10: ε -> 0)",
-    "khat": "max over seeds and robots of ||K̂_i||_F within the last 5 s <= 1.01 x its max before (no upward "
-            "drift; Fig. 9)",
-    "varpi": "max over seeds and robots of the growth of ϖ̂_i over the last 5 s < 1 % (Fig. 9)",
+    "khat": "max over robots of ||K̂_i||_F within the last 5 s <= 1.01 x its max before (no upward drift; Fig. 9)",
+    "varpi": "max over robots of the growth of ϖ̂_i over the last 5 s < 1 % (Fig. 9)",
 }
 
 
-def _window_rms(ds: Any, name: str, t0: float, t1: float) -> float:
-    t = ds["time"].values
-    m = (t >= t0) & (t <= t1)
-    return float(np.sqrt(np.mean(ds[name].values[m] ** 2)))
+def _variants(sc: Any) -> dict[str, dict[str, Any]]:
+    """The controller variants of one regime: name -> overrides (``matched`` is filled per sample)."""
+    c = sc.controller
+    beta = float(np.max(np.atleast_1d(c.beta)))
+    v: dict[str, dict[str, Any]] = {
+        "hfna": {"controller.kind": "hfna"},
+        "designed": {"controller.kind": "ft-no-compensation"},
+        "matched": {"controller.kind": "ft-no-compensation"},          # beta + max varpi_hat of this sample
+        "paper_beta": {"controller.kind": "ft-no-compensation", "controller.beta": PAPER_BETA},
+        "alpha1_0": {"controller.kind": "hfna", "controller.alpha1": 0.0},
+        "alpha2_0": {"controller.kind": "hfna", "controller.alpha2": 0.0},
+        "sign_hfna": {"controller.kind": "hfna", "controller.sign": "sign"},
+        "sign_designed": {"controller.kind": "ft-no-compensation", "controller.sign": "sign"},
+    }
+    if beta == PAPER_BETA and np.ndim(c.beta) == 0:
+        del v["paper_beta"]      # the designed baseline is the paper's gain
+    if c.sign == "sign":
+        del v["sign_hfna"], v["sign_designed"]
+    return v
 
 
-def _khat_peaks(ds: Any, window: float = 5.0) -> tuple[float, float]:
-    """max over robots of ||K_hat_i||_F before and within the last ``window`` seconds."""
-    t = ds["time"].values
-    k = ds["Khat_norm"].values.astype(float)
-    j = int(np.searchsorted(t, t[-1] - window - 1e-9))
-    return float(k[:j].max()), float(k[j:].max())
+VARIANTS = ("hfna", "designed", "matched", "paper_beta", "alpha1_0", "alpha2_0", "sign_hfna", "sign_designed")
+CORE_VARIANTS = ("hfna", "designed", "matched")     # the success-rate-against-size figure
 
 
-def measure(regime: str, seeds: Sequence[int], progress: bool = False) -> dict[str, Any]:
-    """Run one regime's two controllers over ``seeds``; the per-seed metrics the claims are judged on."""
-    from .bounds import observer_time
-    from .config import load_scenario
-    from .metrics import learning_metrics, summary
-    from .simulation import simulate_batch
+# ---------------------------------------------------------------------------------------------- intervals
+def wilson(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    r"""Wilson score interval of a binomial proportion :math:`k/n`:
+    :math:`\big(\hat p+\tfrac{z^2}{2n}\pm z\sqrt{\hat p(1-\hat p)/n+z^2/(4n^2)}\big)/(1+z^2/n)`,
+    :math:`z=\Phi^{-1}(\tfrac{1+c}{2})` (Wilson 1927)."""
+    from scipy.stats import norm
 
-    sc = load_scenario(regime)
-    out: dict[str, Any] = {"T_e": observer_time(sc), "t_end": sc.simulation.t_end}
-    for kind in KINDS:
-        rs = simulate_batch(sc.with_overrides({"controller.kind": kind}), list(seeds),
-                            record_every=sc.simulation.dt, progress=progress)
-        rows = []
-        for r in rs:
-            ds = r.ds
-            row = {**learning_metrics(ds), "observer_time": summary(ds)["observer_time"],
-                   "rms_eps_5_10": _window_rms(ds, "eps", 5.0, 10.0),
-                   "rms_eps_last": _window_rms(ds, "eps", sc.simulation.t_end - 5.0, sc.simulation.t_end),
-                   "rms_F_last": _window_rms(ds, "F", sc.simulation.t_end - 5.0, sc.simulation.t_end)}
-            if "Khat_norm" in ds and kind == "hfna":
-                row["khat_peak_early"], row["khat_peak_late"] = _khat_peaks(ds)
-            rows.append(row)
-        out[kind] = rows
+    if not (n >= 1 and 0 <= k <= n):
+        raise ValueError(f"wilson: k = {k}, n = {n}: expected 0 <= k <= n, n >= 1")
+    z = float(norm.ppf((1 + confidence) / 2))
+    p = k / n
+    den = 1 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return max(0.0, mid - half), min(1.0, mid + half)
+
+
+def clopper_pearson(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    r"""Clopper-Pearson ("exact") interval: the :math:`\tfrac{1-c}{2}` and :math:`\tfrac{1+c}{2}` quantiles of
+    :math:`\mathrm{Beta}(k, n-k+1)` and :math:`\mathrm{Beta}(k+1, n-k)` (0 and 1 at the ends)."""
+    from scipy.stats import beta
+
+    if not (n >= 1 and 0 <= k <= n):
+        raise ValueError(f"clopper_pearson: k = {k}, n = {n}: expected 0 <= k <= n, n >= 1")
+    a = (1 - confidence) / 2
+    lo = 0.0 if k == 0 else float(beta.ppf(a, k, n - k + 1))
+    hi = 1.0 if k == n else float(beta.ppf(1 - a, k + 1, n - k))
+    return lo, hi
+
+
+def verdict(lo: float, hi: float, threshold: float = THRESHOLD) -> str:
+    """*reproduced* when the interval's lower end is at least ``threshold``, *not reproduced* when its upper end is
+    below it, else *inconclusive*."""
+    if lo >= threshold:
+        return "reproduced"
+    if hi < threshold:
+        return "not reproduced"
+    return "inconclusive"
+
+
+# ---------------------------------------------------------------------------------------------- the draw
+def perturbation(sc: Any, seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The overrides of one sample's draw and the drawn values: ``(overrides, drawn)``.
+
+    With ``rng = numpy.random.default_rng([seed, 1])``, in this order: per key of ``nominal_ratio`` (sorted) one
+    ratio per robot, ``nominal.key = ratio x true.key``; one phase offset per axis added to ``disturbance.phase``;
+    one factor per intra-cluster edge, per group of inter-cluster edges from one cluster into one robot (zero sums
+    kept: Assumption 2) and per pinning gain. ``initial.q``, ``initial.qd`` are stretched by ``scale`` about their
+    centres (the state itself is drawn by the run from ``default_rng(seed)``). No ``[uncertainty]`` table: no
+    overrides.
+    """
+    unc = sc.uncertainty
+    if unc is None:
+        return {}, {}
+    rng = np.random.default_rng([int(seed), 1])
+    over: dict[str, Any] = {}
+    drawn: dict[str, Any] = {}
+    N = sc.graph.n_robots
+    true = sc.robots.true.model_dump()
+    for key in sorted(unc.nominal_ratio):
+        lo, hi = unc.scaled(*unc.nominal_ratio[key])
+        r = rng.uniform(lo, hi, size=N)
+        t = np.broadcast_to(np.asarray(true[key], float), (N,))
+        over[f"robots.nominal.{key}"] = [float(x) for x in r * t]
+        drawn[f"nominal_ratio.{key}"] = [float(x) for x in r]
+    if sc.disturbance.kind != "none":
+        lo, hi = unc.scaled(*unc.disturbance_phase)
+        dphi = rng.uniform(lo, hi, size=len(sc.disturbance.phase))
+        over["disturbance.phase"] = [float(p + d) for p, d in zip(sc.disturbance.phase, dphi, strict=True)]
+        drawn["disturbance_phase"] = [float(x) for x in dphi]
+    lo, hi = unc.scaled(*unc.edge_weight)
+    g = sc.graph
+    cluster = {}
+    for k, members in enumerate(g.clusters):
+        for i in members:
+            cluster[int(i)] = k
+    groups: dict[tuple[int, ...], float] = {}
+    edges = []
+    for j, i, a in g.edges:
+        key = (int(i), int(j)) if cluster[int(i)] == cluster[int(j)] else (int(i), -1 - cluster[int(j)])
+        if key not in groups:
+            groups[key] = float(rng.uniform(lo, hi))
+        edges.append([int(j), int(i), float(a) * groups[key]])
+    pin = [[int(i), float(b) * float(rng.uniform(lo, hi))] for i, b in g.pinning]
+    over["graph.edges"] = edges
+    over["graph.pinning"] = pin
+    drawn["edge_factor_range"] = [min(groups.values(), default=1.0), max(groups.values(), default=1.0)]
+    for name in ("q", "qd"):
+        v = getattr(sc.initial, name)
+        if not sc.initial.explicit(name):
+            over[f"initial.{name}"] = list(unc.scaled(float(v[0]), float(v[1])))
+    return over, drawn
+
+
+# ---------------------------------------------------------------------------------------------- one sample
+def _window_rms(t: np.ndarray, x: np.ndarray, t0: float, t1: float) -> float:
+    m = (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
+    return float(np.sqrt(np.mean(x[m].astype(float) ** 2)))
+
+
+def _reduce(ds: Any, full: bool) -> dict[str, Any]:
+    """One run reduced to the numbers the criteria use (learning_metrics, and for ``full`` the observer time, the
+    ε windows, the K̂ peaks and the largest ϖ̂)."""
+    from .metrics import learning_metrics, observer_convergence_time
+
+    m = learning_metrics(ds, after=AFTER, window=5.0)
+    out = {k: m[k] for k in ("rms_error_after", "chattering", "peak_torque", "eps_ratio", "varpi_growth",
+                             "tracking_time")}
+    if "varpi" in ds:
+        out["varpi_max"] = float(ds["varpi"].values.max())
+    if full:
+        t = ds["time"].values
+        T = float(t[-1])
+        out["observer_time"] = observer_convergence_time(ds, 1e-2)
+        out["rms_eps_5_10"] = _window_rms(t, ds["eps"].values, 5.0, 10.0)
+        out["rms_eps_last"] = _window_rms(t, ds["eps"].values, T - 5.0, T)
+        out["rms_F_last"] = _window_rms(t, ds["F"].values, T - 5.0, T)
+        if "Khat_norm" in ds:
+            k = ds["Khat_norm"].values.astype(float)
+            j = int(np.searchsorted(t, T - 5.0 - 1e-9))
+            out["khat_peak_early"], out["khat_peak_late"] = float(k[:j].max()), float(k[j:].max())
     return out
 
 
-def _mean(rows: list[dict[str, Any]], key: str) -> float:
-    return float(np.mean([r[key] for r in rows]))
+def _run(sc: Any, seed: int, over: dict[str, Any]) -> Any:
+    from .simulation import simulate
+
+    s = sc.with_overrides(over)
+    rec = {"simulation.record_every": s.simulation.dt} if not s.simulation.adaptive else \
+        {"simulation.record_every": 5e-4}
+    return simulate(s.with_overrides(rec), seed, progress=False)
 
 
-def _verdict(ok: bool) -> str:
-    return "reproduced" if ok else "not reproduced"
+def _sample(sc: Any, seed: int, variants: Sequence[str]) -> dict[str, Any]:
+    from .errors import SimulationDiverged
+
+    over, drawn = perturbation(sc, seed)
+    psc = sc.with_overrides(over) if over else sc
+    vs = _variants(psc)
+    out: dict[str, Any] = {"seed": int(seed)}
+    for k, v in drawn.items():
+        out[f"draw.{k}"] = v
+    varpi_max = None
+    for name in variants:
+        if name not in vs:
+            continue
+        ov = dict(vs[name])
+        if name == "matched":
+            if varpi_max is None:
+                out["matched.status"] = "hfna run failed"
+                continue
+            ov["controller.beta"] = float(np.max(np.atleast_1d(psc.controller.beta))) + varpi_max
+            out["matched.beta"] = ov["controller.beta"]
+        if name.startswith("sign_") and psc.simulation.adaptive:
+            ov.update(EXACT_SIGN_STEP)
+        try:
+            r = _run(psc, seed, ov)
+        except SimulationDiverged as exc:
+            out[f"{name}.status"] = f"diverged: {exc}"
+            continue
+        out[f"{name}.status"] = "ok"
+        for k, v in _reduce(r.ds, name == "hfna").items():
+            out[f"{name}.{k}"] = v
+        if name == "hfna":
+            varpi_max = out.get("hfna.varpi_max", 0.0)
+    return out
 
 
-def claims_table(seeds: Sequence[int] = (0, 1, 2, 3, 4), progress: bool = False) -> list[dict[str, str]]:
-    """One row per claim and regime: ``claim, figure, regime, measured, verdict, criterion``."""
-    rows: list[dict[str, str]] = []
-    for regime in REGIMES:
-        m = measure(regime, seeds, progress)
-        h, f = m["hfna"], m["ft-no-compensation"]
+def sample_task(sc: Any, seed: int) -> dict[str, Any]:
+    """One sample of ``cftlab claims``: the draw of :func:`perturbation` and every variant of :data:`VARIANTS`
+    on it, as a flat dictionary ``{"variant.metric": value}`` (the task of :func:`cftlab.sweep.run_sweep`)."""
+    return _sample(sc, seed, VARIANTS)
 
-        def add(key: str, claim: str, fig: str, measured: str, ok: bool, regime: str = regime) -> None:
-            rows.append({"claim": claim, "figure": fig, "regime": regime, "measured": measured,
-                         "verdict": _verdict(ok), "criterion": CRITERIA[key]})
 
-        obs = [r["observer_time"] for r in h]
-        obs_max = max(o if o is not None else np.inf for o in obs)
-        add("observer", f"observer converges within T_e = {m['T_e']:.3f} s", "eq. (15), Figs. 6, 8",
-            f"settles by {obs_max:.3f} s (max over seeds)", obs_max <= m["T_e"])
-        tt = [r["tracking_time"] for r in h]
-        tmax = max(x if x is not None else np.inf for x in tt)
-        add("band", "all |e_i| within ±0.1 by about 4.5 s", "Fig. 7",
-            f"by {tmax:.2f} s (max over seeds)" if np.isfinite(tmax) else "not every seed settles", tmax <= 4.5)
-        eh, ef = _mean(h, "rms_error_after"), _mean(f, "rms_error_after")
-        add("error", "compensation gives a smaller tracking error", "Fig. 11, text",
-            f"RMS e after 5 s {eh:.2e} vs {ef:.2e} rad without (ratio {eh / ef:.3g})", eh / ef <= 0.5)
-        ch, cf = _mean(h, "chattering"), _mean(f, "chattering")
-        add("smooth", "compensation gives a smoother torque", "Fig. 11",
-            f"TV(τ) {ch:.3g} vs {cf:.3g} N·m/s per robot without (ratio {ch / cf:.3g}); peak |τ| "
-            f"{_mean(h, 'peak_torque'):.0f} vs {_mean(f, 'peak_torque'):.0f} N·m", ch / cf <= 0.9)
-        e_last, e_mid, F_last = _mean(h, "rms_eps_last"), _mean(h, "rms_eps_5_10"), _mean(h, "rms_F_last")
-        add("eps", "the approximation error ε_i converges to 0", "Fig. 10",
-            f"RMS ε {e_mid:.3g} (5-10 s), {e_last:.3g} (last 5 s) N·m; RMS F {F_last:.3g} N·m",
-            e_last <= 0.05 * F_last and e_last <= 0.5 * e_mid)
-        k0, k1 = max(r["khat_peak_early"] for r in h), max(r["khat_peak_late"] for r in h)
-        add("khat", "K̂_i stays bounded", "Fig. 9", f"max ||K̂_i||_F {k0:.3g} before the last 5 s, {k1:.3g} "
-            "within them (max over seeds and robots)", bool(np.isfinite(k1) and k1 <= 1.01 * k0))
-        vg = max(r["varpi_growth"] for r in h)
-        add("varpi", "ϖ̂_i stays bounded", "Fig. 9",
-            f"max ϖ̂_i at the end {max(r['varpi_final_max'] for r in h):.3g}, growth over the last 5 s "
-            f"{100 * vg:.2g} % (max over seeds and robots)", vg < 0.01)
+def core_task(sc: Any, seed: int) -> dict[str, Any]:
+    """:func:`sample_task` with :data:`CORE_VARIANTS` only (hfna, the designed and the matched baseline): the
+    samples of the success-rate-against-size figure."""
+    return _sample(sc, seed, CORE_VARIANTS)
+
+
+# ---------------------------------------------------------------------------------------------- the claims
+def _num(r: dict[str, Any], key: str) -> float | None:
+    v = r.get(key)
+    if v in (None, ""):
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _ratio(r: dict[str, Any], a: str, b: str, metric: str) -> float | None:
+    x, y = _num(r, f"{a}.{metric}"), _num(r, f"{b}.{metric}")
+    return None if x is None or not y else x / y
+
+
+BASELINES = {   # variant -> how the table names it
+    "designed": "ft-no-compensation, same β ({beta:g}{why})",
+    "matched": "ft-no-compensation, matched β = {beta:g} + max ϖ̂ (per sample)",
+    "paper_beta": f"ft-no-compensation, the paper's β = {PAPER_BETA:g}",
+    "alpha1_0": "ablation: hfna with α1 = 0 (no learning)",
+    "alpha2_0": "ablation: hfna with α2 = 0 (no adaptive bound ϖ̂)",
+}
+
+
+def _rules(sc: Any, T_e: float) -> list[dict[str, Any]]:
+    """The claims of one regime: key, text, figure, the per-sample test and its labels."""
+    c = sc.controller
+    beta = float(np.max(np.atleast_1d(c.beta)))
+    why = ", the paper's" if beta == PAPER_BETA else ", chosen so that the robust term alone fails"
+    tanh = c.sign == "tanh"
+    cond = (f"the tanh boundary layer (controller.sign = tanh, width {c.boundary_layer:g}; a [D] substitution for "
+            "the paper's sign, docs/model.md §10)") if tanh else None
+    rules: list[dict[str, Any]] = [
+        {"key": "observer", "claim": f"observer converges within T_e = {T_e:.3f} s", "figure": "eq. (15), Figs. 6, 8",
+         "test": lambda r: None if "hfna.observer_time" not in r else
+         (_num(r, "hfna.observer_time") is not None and _num(r, "hfna.observer_time") <= T_e + 1e-9),
+         "value": lambda r: _num(r, "hfna.observer_time"), "unit": "s", "what": "observer settling time"},
+        {"key": "band", "claim": f"all |e_i| within ±0.1 by about {BAND_BY:g} s", "figure": "Fig. 7",
+         "test": lambda r: None if "hfna.status" not in r else
+         (_num(r, "hfna.tracking_time") is not None and _num(r, "hfna.tracking_time") <= BAND_BY),
+         "value": lambda r: _num(r, "hfna.tracking_time"), "unit": "s", "what": "entry into ±0.1"},
+    ]
+    variants = _variants(sc)
+    for key, metric, thr, text in (("error", "rms_error_after", ERROR_RATIO, "compensation gives a smaller tracking "
+                                    "error"), ("smooth", "chattering", SMOOTH_RATIO, "compensation gives a smoother "
+                                               "torque")):
+        for b in ("designed", "matched", "paper_beta", "alpha1_0", "alpha2_0"):
+            if b not in variants:
+                continue
+            rule = {"key": key, "claim": text, "figure": "Fig. 11, text" if key == "error" else "Fig. 11",
+                    "baseline": BASELINES[b].format(beta=beta, why=why), "baseline_variant": b,
+                    "test": (lambda r, b=b, metric=metric, thr=thr: None if _ratio(r, "hfna", b, metric) is None
+                             else _ratio(r, "hfna", b, metric) <= thr),
+                    "value": lambda r, b=b, metric=metric: _ratio(r, "hfna", b, metric), "unit": "",
+                    "what": f"{'RMS e' if key == 'error' else 'TV(τ)'} ratio hfna / baseline"}
+            if key == "smooth" and tanh:
+                rule["conditional_on"] = cond
+                if b == "designed" and "sign_hfna" in variants:
+                    rule["exact_sign"] = {
+                        "test": lambda r, metric=metric, thr=thr: None
+                        if _ratio(r, "sign_hfna", "sign_designed", metric) is None
+                        else _ratio(r, "sign_hfna", "sign_designed", metric) <= thr,
+                        "value": lambda r, metric=metric: _ratio(r, "sign_hfna", "sign_designed", metric),
+                        "what": "the same ratio with the exact sign in both controllers"}
+            rules.append(rule)
+    rules.append({"key": "eps", "claim": "the approximation error ε_i converges to 0", "figure": "Fig. 10",
+                  "test": lambda r: None if _num(r, "hfna.rms_eps_last") is None else
+                  (_num(r, "hfna.rms_eps_last") <= 0.05 * _num(r, "hfna.rms_F_last")
+                   and _num(r, "hfna.rms_eps_last") <= 0.5 * _num(r, "hfna.rms_eps_5_10")),
+                  "value": lambda r: None if _num(r, "hfna.rms_eps_last") is None else
+                  _num(r, "hfna.rms_eps_last") / _num(r, "hfna.rms_F_last"), "unit": "",
+                  "what": "RMS ε / RMS F over the last 5 s"})
+    khat = {"key": "khat", "claim": "K̂_i stays bounded", "figure": "Fig. 9",
+            "test": lambda r: None if _num(r, "hfna.khat_peak_late") is None else
+            _num(r, "hfna.khat_peak_late") <= 1.01 * _num(r, "hfna.khat_peak_early"),
+            "value": lambda r: None if _num(r, "hfna.khat_peak_late") is None else
+            _num(r, "hfna.khat_peak_late") / _num(r, "hfna.khat_peak_early"), "unit": "",
+            "what": "max ||K̂||_F in the last 5 s / before"}
+    if c.khat_max is not None:
+        khat["by_design"] = (f"the projection of K̂_i onto ||K̂_i||_F <= {c.khat_max:g} (controller.khat_max) "
+                             "enforces it")
+    rules.append(khat)
+    varpi = {"key": "varpi", "claim": "ϖ̂_i stays bounded", "figure": "Fig. 9",
+             "test": lambda r: None if _num(r, "hfna.varpi_growth") is None else _num(r, "hfna.varpi_growth") < 0.01,
+             "value": lambda r: _num(r, "hfna.varpi_growth"), "unit": "", "what": "growth of ϖ̂ over the last 5 s"}
+    if c.leakage > 0 or c.varpi_max is not None:
+        varpi["by_design"] = (f"the leakage λ = {c.leakage:g} of ϖ̂̇ = α2||ŝ||₁ − λϖ̂ (controller.leakage) bounds ϖ̂ "
+                              "by α2 sup||ŝ||₁ / λ and lets it relax") if c.leakage > 0 else \
+            f"the projection ϖ̂ <= {c.varpi_max:g} (controller.varpi_max) enforces it"
+    elif tanh:
+        varpi["conditional_on"] = cond + ": ŝ never reaches 0 inside it, so ϖ̂̇ = α2||ŝ||₁ > 0 always"
+        if "sign_hfna" in variants:
+            varpi["exact_sign"] = {"test": lambda r: None if _num(r, "sign_hfna.varpi_growth") is None else
+                                   _num(r, "sign_hfna.varpi_growth") < 0.01,
+                                   "value": lambda r: _num(r, "sign_hfna.varpi_growth"),
+                                   "what": "the growth with the exact sign"}
+    rules.append(varpi)
+    return rules
+
+
+def _stats(rows: list[dict[str, Any]], test: Callable[[dict[str, Any]], bool | None],
+           value: Callable[[dict[str, Any]], float | None]) -> dict[str, Any]:
+    """k of n (n: the samples where the criterion could be evaluated; a sample whose runs failed counts as not
+    meeting it), the Wilson interval and the verdict; the median and 5-95 % range of the per-sample value."""
+    n = len(rows)
+    k = 0
+    failed = 0
+    vals = []
+    for r in rows:
+        ok = test(r) if r.get("status") == "ok" else None
+        if ok is None:
+            failed += 1
+        k += bool(ok)
+        v = value(r) if r.get("status") == "ok" else None
+        if v is not None:
+            vals.append(v)
+    lo, hi = wilson(k, n) if n else (0.0, 1.0)
+    cp = clopper_pearson(k, n) if n else (0.0, 1.0)
+    out = {"successes": k, "samples": n, "not_evaluated": failed, "ci_low": lo, "ci_high": hi,
+           "ci_clopper_pearson": list(cp), "verdict": verdict(lo, hi)}
+    if vals:
+        q = np.quantile(vals, [0.05, 0.5, 0.95])
+        out.update(median=float(q[1]), p05=float(q[0]), p95=float(q[2]))
+    else:
+        out.update(median=None, p05=None, p95=None)
+    return out
+
+
+def _records(regime: str, sc: Any, rows: list[dict[str, Any]], T_e: float) -> list[dict[str, Any]]:
+    recs = []
+    for rule in _rules(sc, T_e):
+        st = _stats(rows, rule["test"], rule["value"])
+        rec: dict[str, Any] = {"claim": rule["claim"], "key": rule["key"], "figure": rule["figure"],
+                               "regime": regime, "criterion": CRITERIA[rule["key"]],
+                               "baseline": rule.get("baseline"), "quantity": rule["what"], "unit": rule["unit"],
+                               **st, "measured_verdict": st["verdict"], "by_design": rule.get("by_design"),
+                               "conditional_on": rule.get("conditional_on"), "exact_sign": None}
+        if rule.get("by_design"):
+            rec["verdict"] = "holds by design"
+        if "exact_sign" in rule:
+            es = rule["exact_sign"]
+            rec["exact_sign"] = {"quantity": es["what"], **_stats(rows, es["test"], es["value"])}
+        recs.append(rec)
+    return recs
+
+
+def _read(out: Path) -> list[dict[str, Any]]:
+    import json
+
+    rows = []
+    man = json.loads((out / "sweep.json").read_text())
+    for idx in range(man["samples"] * max(1, math.prod(len(v) for _, v in man["grid"]))):
+        ok, bad = out / "samples" / f"{idx:06d}.json", out / "samples" / f"{idx:06d}.failed.json"
+        if ok.exists():
+            rows.append({"sample": idx, "status": "ok", **json.loads(ok.read_text())})
+        elif bad.exists():
+            rows.append({"sample": idx, "status": "failed", "error": json.loads(bad.read_text())["error"]})
     return rows
 
 
-def markdown(rows: list[dict[str, str]]) -> str:
-    """The claims table as Markdown (docs/claims.md)."""
-    lines = ["| claim | source | regime | measured | verdict |", "|---|---|---|---|---|"]
-    for r in rows:
-        cells = [r["claim"], r["figure"], f"`{r['regime']}`", r["measured"], f"**{r['verdict']}**"]
+def _regime_scenario(regime: str | Any, overrides: dict[str, Any] | None = None) -> Any:
+    from .config import load_scenario
+
+    sc = load_scenario(regime) if isinstance(regime, str) else regime
+    if sc.uncertainty is None:
+        from .errors import ConfigError
+
+        raise ConfigError(f"scenario {sc.name!r} has no [uncertainty] table: cftlab claims needs the distribution "
+                          "its samples are drawn from (see scenarios/paper.toml)")
+    return sc.with_overrides(overrides) if overrides else sc
+
+
+def claims_table(samples: int = 200, seed: int = 0, out: str | Path = "runs/claims", workers: int = 1,
+                 scheduler: str | None = None, regimes: Sequence[str | Any] = REGIMES, progress: bool = False,
+                 batch: int = 2) -> dict[str, Any]:
+    """Run (or resume) the samples of every regime; returns ``{"records": [...], "samples", "seed", ...}``.
+
+    Parameters
+    ----------
+    samples : int
+        N, the samples per regime (each draws the uncertainty of the scenario's ``[uncertainty]`` table).
+    seed : int
+        Root seed of :func:`cftlab.sweep.sample_seeds` (the same N seeds in every regime).
+    out : path
+        Sweep directories ``out/<regime>`` (resumable: finished samples are not run again).
+    workers, scheduler :
+        Local worker processes, or a Dask scheduler address.
+    regimes : sequence of str or Scenario
+        Packaged names or scenarios (default: ``paper`` and ``paper-learning``).
+    """
+    import time
+
+    from .bounds import observer_time
+    from .sweep import run_sweep
+
+    t0 = time.perf_counter()
+    out = Path(out)
+    records: list[dict[str, Any]] = []
+    meta: dict[str, Any] = {}
+    scs = [_regime_scenario(r) for r in regimes]
+    sweeps = {}
+    for sc in scs:
+        st = run_sweep(sc, samples, seed, out / sc.name, workers=workers, scheduler=scheduler, batch=batch,
+                       progress=progress, task=sample_task)
+        sweeps[sc.name] = {k: st[k] for k in ("total", "ok", "failed", "computed", "skipped", "wall_s")}
+    for sc in scs:
+        rows = _read(out / sc.name)
+        T_e = observer_time(sc)
+        records += _records(sc.name, sc, rows, T_e)
+        u = sc.uncertainty.model_dump()
+        meta[sc.name] = {"uncertainty": {**u, "initial.q": list(sc.initial.q), "initial.qd": list(sc.initial.qd)},
+                         "integrator": sc.simulation.integrator,
+                         "rtol": sc.simulation.rtol if sc.simulation.adaptive else None,
+                         "dt": None if sc.simulation.adaptive else sc.simulation.dt,
+                         "failed_samples": sum(r["status"] != "ok" for r in rows), "T_e": T_e}
+    from . import __version__
+
+    return {"format": "cftlab-claims/1", "cftlab": __version__, "samples": samples, "seed": seed,
+            "interval": f"{INTERVAL} ({CONFIDENCE:.0%})", "confidence": CONFIDENCE, "threshold": THRESHOLD,
+            "rule": f"reproduced when the interval's lower end is >= {THRESHOLD:g}, not reproduced when its upper end "
+                    f"is < {THRESHOLD:g}, else inconclusive; holds by design when a designed mechanism enforces "
+                    "the criterion", "regimes": meta, "records": records, "sweeps": sweeps,
+            "wall_s": time.perf_counter() - t0}
+
+
+# ---------------------------------------------------------------------------------------------- output
+def _fmt(v: float | None, unit: str = "") -> str:
+    if v is None:
+        return "–"
+    return (f"{v:.3g} {unit}" if unit else f"{v:.3g}").strip()
+
+
+def _measured(r: dict[str, Any]) -> str:
+    if r["median"] is None:
+        return "not evaluated"
+    return f"{r['quantity']}: median {_fmt(r['median'], r['unit'])} (5–95 %: {_fmt(r['p05'])}–{_fmt(r['p95'])})"
+
+
+def _cell_rate(r: dict[str, Any]) -> str:
+    return f"{r['successes']}/{r['samples']} [{r['ci_low']:.2f}, {r['ci_high']:.2f}]"
+
+
+def _verdict_cell(r: dict[str, Any]) -> str:
+    v = f"**{r['verdict']}**"
+    if r["verdict"] == "holds by design":
+        v += f" ({r['by_design']}; measured: {r['measured_verdict']})"
+    if r.get("conditional_on"):
+        v += " — conditional on the tanh layer"
+    es = r.get("exact_sign")
+    if es:
+        v += f"; exact sign: {es['successes']}/{es['samples']} [{es['ci_low']:.2f}, {es['ci_high']:.2f}], " \
+             f"median {_fmt(es['median'])}, **{es['verdict']}**"
+    return v
+
+
+def markdown(res: dict[str, Any]) -> str:
+    """The claims table as Markdown (README.md, docs/claims.md): one row per claim, regime and baseline."""
+    lines = [f"{res['samples']} samples per regime (root seed {res['seed']}); success rate k/N with its "
+             f"{res['interval']} interval; reproduced when the interval's lower end is ≥ {res['threshold']:g}, "
+             f"not reproduced when its upper end is below it, else inconclusive.", "",
+             "| claim | source | regime | baseline | measured | k/N [95 % CI] | verdict |",
+             "|---|---|---|---|---|---|---|"]
+    for r in res["records"]:
+        cells = [r["claim"], r["figure"], f"`{r['regime']}`", r["baseline"] or "–", _measured(r), _cell_rate(r),
+                 _verdict_cell(r)]
         lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
     return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------------- sizes
+SIZE_CLAIMS = (("band", None), ("error", "designed"), ("error", "matched"))
+
+
+def claims_by_size(sizes: Sequence[float], samples: int = 40, seed: int = 0, out: str | Path = "runs/claims-sizes",
+                   workers: int = 1, scheduler: str | None = None, regimes: Sequence[str | Any] = REGIMES,
+                   progress: bool = False, batch: int = 2) -> dict[str, Any]:
+    """Success rates of the claims of :data:`SIZE_CLAIMS` against the uncertainty's size (``uncertainty.scale``,
+    a sweep grid), ``samples`` per size and regime, with :func:`core_task`; returns ``{"sizes", "rows": [...]}``."""
+    from .bounds import observer_time
+    from .sweep import run_sweep
+
+    sizes = [float(s) for s in sizes]
+    out = Path(out)
+    result: dict[str, Any] = {"sizes": sizes, "samples": samples, "seed": seed, "interval": INTERVAL, "rows": []}
+    scs = [_regime_scenario(r) for r in regimes]
+    for sc in scs:
+        for s in sizes:
+            sc.with_overrides({"uncertainty.scale": s})      # every size validated before anything runs
+    for sc in scs:
+        run_sweep(sc, samples, seed, out / sc.name, grid=[("uncertainty.scale", sizes)], workers=workers,
+                  scheduler=scheduler, batch=batch, progress=progress, task=core_task)
+    for sc in scs:
+        rows = _read(out / sc.name)
+        T_e = observer_time(sc)
+        for p, s in enumerate(sizes):
+            part = rows[p * samples:(p + 1) * samples]
+            rules = _rules(sc.with_overrides({"uncertainty.scale": s}), T_e)
+            for key, base in SIZE_CLAIMS:
+                rule = next(r for r in rules if r["key"] == key and r.get("baseline_variant") == base)
+                st = _stats(part, rule["test"], rule["value"])
+                result["rows"].append({"regime": sc.name, "size": s, "claim": rule["claim"], "key": key,
+                                       "baseline": rule.get("baseline"), **st})
+    return result
+
+
+def plot_sizes(res: dict[str, Any]):
+    """Success rate with its interval against the uncertainty's size, one panel per claim, one line per regime."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    keys = []
+    for r in res["rows"]:
+        k = (r["claim"], r["baseline"])
+        if k not in keys:
+            keys.append(k)
+    fig, axes = plt.subplots(1, len(keys), figsize=(4.6 * len(keys), 4.0), constrained_layout=True, squeeze=False,
+                             sharey=True)
+    for ax, (claim, base) in zip(axes[0], keys, strict=True):
+        for m, regime in zip("os", sorted({r["regime"] for r in res["rows"]}), strict=False):
+            rs = [r for r in res["rows"] if r["claim"] == claim and r["baseline"] == base and r["regime"] == regime]
+            if not rs:
+                continue
+            x = np.array([r["size"] for r in rs])
+            p = np.array([r["successes"] / r["samples"] for r in rs])
+            lo, hi = np.array([r["ci_low"] for r in rs]), np.array([r["ci_high"] for r in rs])
+            ax.errorbar(x, p, yerr=[p - lo, hi - p], marker=m, capsize=3, label=regime)
+        ax.axhline(THRESHOLD, color="k", ls=":", lw=1)
+        ax.text(ax.get_xlim()[0], THRESHOLD, f" threshold {THRESHOLD:g}", va="bottom", fontsize=8)
+        ax.axvline(1.0, color="0.6", ls="--", lw=0.8)
+        ax.set_ylim(-0.03, 1.03)
+        ax.set_xlabel("uncertainty size (uncertainty.scale; 1 = the table's ranges)")
+        title = claim if base is None else f"{claim}\nagainst {base}"
+        ax.set_title(title, fontsize=9)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="lower left")
+    axes[0][0].set_ylabel(f"success rate k/N ({res['interval']} 95 % interval)")
+    fig.suptitle(f"Claims against the size of the uncertainty: {res['samples']} samples per point "
+                 f"(root seed {res['seed']})", fontsize=11)
+    return fig

@@ -1128,8 +1128,8 @@ def study_robustness(scenario: ScenarioArg = "paper",
 @app.command()
 def converge(scenario: ScenarioArg = "paper",
              seed: Annotated[int | None, typer.Option(help="Seed (default: the scenario's).")] = None,
-             factor: Annotated[float | None, typer.Option(help="Tolerance divisor (adaptive, default 10) or step "
-                                                          "divisor (fixed step, default 2).")] = None,
+             factor: Annotated[float | None, typer.Option(help="Tolerance divisor (adaptive) or step divisor "
+                                                          "(fixed step), default 10.")] = None,
              record_every: Annotated[float | None, typer.Option(help="Recording interval of both runs (default "
                                                                 "1 ms where it divides the steps).")] = None,
              set_: SetOpt = None,
@@ -1161,40 +1161,113 @@ def converge(scenario: ScenarioArg = "paper",
     con.print(t)
     c = res["cost"]
     con.print(f"max |Δe(t)| = {res['max_abs_de']:.3g} rad (at t = {res['max_abs_de_at']:g} s); wall time "
-              f"{c['base_wall_s']:.2f} s vs {c['refined_wall_s']:.2f} s; {res['criteria']}: "
-              f"{'passed' if res['passed'] else 'FAILED'}")
+              f"{c['base_wall_s']:.2f} s vs {c['refined_wall_s']:.2f} s; criteria: {res['criteria']}")
+    con.print("passed" if res["passed"] else "FAILED: " + "; ".join(res["reasons"]))
     if out is not None:
         _write_outputs(out, {"convergence.json": lambda p: p.write_text(json.dumps(res, indent=2) + "\n")})
         con.print(f"wrote {out / 'convergence.json'}")
 
 
-@app.command()
-def claims(seeds: Annotated[str, typer.Option(help="Seeds, e.g. 0-4 or 1,4,7.")] = "0-4",
-           markdown: Annotated[bool, typer.Option(help="Print the table as Markdown (docs/claims.md).")] = False,
-           progress: Annotated[bool, typer.Option(help="Show progress bars.")] = False) -> None:
-    """Measure the paper's claims (Figs. 5-11, text) in the paper and paper-learning regimes."""
+MAX_CLAIM_SAMPLES = 100_000
+
+
+def _read_claims(path: Path) -> dict[str, Any]:
+    """A stored ``cftlab claims --json`` file, checked (one line naming the file and what is wrong)."""
+    try:
+        res = json.loads(path.read_text())
+    except FileNotFoundError:
+        _fail(f"--from = {str(path)!r}: no such file")
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        _fail(f"--from = {str(path)!r}: not a readable JSON file ({str(exc).splitlines()[0]})")
+    if not isinstance(res, dict) or res.get("format") != "cftlab-claims/1" or not isinstance(res.get("records"), list):
+        _fail(f"--from = {str(path)!r}: format = {res.get('format') if isinstance(res, dict) else None!r}, expected "
+              "'cftlab-claims/1' (the file cftlab claims --json writes)")
+    return res
+
+
+def _claims_table(res: dict[str, Any]):
     from rich.table import Table
 
-    from .claims import CRITERIA, claims_table
-    from .claims import markdown as to_markdown
-    from .compare import parse_seeds
+    t = Table(title=f"the paper's claims over {res['samples']} samples per regime (root seed {res['seed']}; "
+                    f"{res['interval']} intervals; reproduced when the lower end >= {res['threshold']:g})",
+              header_style="bold")
+    for col in ("claim", "regime", "baseline", "measured", "k/N [95 % CI]", "verdict"):
+        t.add_column(col)
+    from rich.markup import escape
+
+    from .claims import _cell_rate, _measured, _verdict_cell
+
+    for r in res["records"]:
+        v = _verdict_cell(r).replace("**", "")
+        style = {"reproduced": "green", "holds by design": "yellow", "inconclusive": "yellow"}.get(r["verdict"], "red")
+        t.add_row(escape(r["claim"]), r["regime"], escape(r["baseline"] or "-"), escape(_measured(r)),
+                  _cell_rate(r), f"[{style}]{escape(v)}[/]")
+    return t
+
+
+@app.command()
+def claims(samples: Annotated[int, typer.Option(help="Samples of the uncertainty per regime (N).")] = 200,
+           seed: Annotated[int, typer.Option(help="Root seed of the samples.")] = 0,
+           workers: Annotated[int, typer.Option(help="Local worker processes.")] = 1,
+           scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address tcp://host:port.")] = None,
+           out: Annotated[Path, typer.Option(help="Sweep directories, one per regime (resumable).")]
+           = Path("runs/claims"),
+           json_: Annotated[Path | None, typer.Option("--json", help="Write the records as JSON here.")] = None,
+           markdown: Annotated[bool, typer.Option(help="Print the table as Markdown (README.md, docs/claims.md).")]
+           = False,
+           from_: Annotated[Path | None, typer.Option("--from", help="Print a stored --json file instead of "
+                                                      "running.")] = None,
+           sizes: Annotated[str | None, typer.Option(help="Also run the success rate against the uncertainty's "
+                                                     "size at these uncertainty.scale values, e.g. 0.5,1,1.5 "
+                                                     "(writes OUT/sizes.json and OUT/claims_sizes.png).")] = None,
+           size_samples: Annotated[int, typer.Option(help="Samples per size and regime for --sizes.")] = 40,
+           progress: Annotated[bool, typer.Option(help="Show progress bars.")] = False) -> None:
+    """The paper's claims (Figs. 5-11, text) in the paper and paper-learning regimes, as success rates over N
+    samples of each scenario's [uncertainty] with 95 % intervals; honest labels (docs/claims.md)."""
     from .errors import CftlabError
 
-    try:
-        rows = claims_table(parse_seeds(seeds), progress=progress)
-    except CftlabError as exc:
-        _fail(str(exc))
+    if from_ is not None:
+        res = _read_claims(from_)
+    else:
+        for opt, v in (("--samples", samples), ("--size-samples", size_samples)):
+            if not 1 <= v <= MAX_CLAIM_SAMPLES:
+                _fail(f"{opt} = {v}: expected 1 <= samples <= {MAX_CLAIM_SAMPLES:,} (each sample is about ten "
+                      "simulations)")
+        _check_seed(seed)
+        if workers < 1:
+            _fail(f"--workers = {workers}: expected >= 1")
+        _check_out(out)
+        if json_ is not None:
+            _check_out(json_.parent, "--json")
+            if json_.is_dir():
+                _fail(f"--json = {str(json_)!r}: is a directory; expected a file name")
+        size_list = _floats("--sizes", sizes) if sizes else None
+        from .claims import claims_by_size, claims_table, plot_sizes
+
+        try:
+            if scheduler:
+                from .sweep import check_scheduler
+
+                check_scheduler(scheduler)
+            res = claims_table(samples, seed, out, workers=workers, scheduler=scheduler, progress=progress)
+            if size_list:
+                sz = claims_by_size(size_list, size_samples, seed, out / "sizes", workers=workers,
+                                    scheduler=scheduler, progress=progress)
+                fig = plot_sizes(sz)
+                _write_outputs(out, {"sizes.json": lambda p: p.write_text(json.dumps(sz, indent=1) + "\n"),
+                                     "claims_sizes.png": lambda p: fig.savefig(p, dpi=130, format="png")})
+        except CftlabError as exc:
+            _fail(str(exc))
+        if json_ is not None:
+            _write_outputs(json_.parent, {json_.name: lambda p: p.write_text(json.dumps(res, indent=1) + "\n")})
+    from .claims import CRITERIA
+    from .claims import markdown as to_markdown
+
     if markdown:
-        typer.echo(to_markdown(rows))
+        typer.echo(to_markdown(res))
         return
-    t = Table(title=f"the paper's claims, measured (seeds {seeds}; means unless max is said)", header_style="bold")
-    for col in ("claim", "source", "regime", "measured", "verdict"):
-        t.add_column(col)
-    for r in rows:
-        style = "green" if r["verdict"] == "reproduced" else "red"
-        t.add_row(r["claim"], r["figure"], r["regime"], r["measured"], f"[{style}]{r['verdict']}[/]")
     con = _console()
-    con.print(t)
+    con.print(_claims_table(res))
     con.print("criteria: " + "; ".join(f"{k}: {v}" for k, v in CRITERIA.items()))
 
 
@@ -1224,9 +1297,9 @@ def _one_line_warning(message: Any, category: type[Warning], filename: str, line
 # arrays are dask arrays; 0.8 s) and dask.distributed in to_netcdf (to choose a file lock; 0.6 s), which was more
 # than half of a warm `cftlab run paper`. For these commands the two are hidden from xarray (a None entry in
 # sys.modules makes importlib report them missing), unless --allow-python lets a scenario's own modules run,
-# which may want them. sweep, rerun and study keep Dask.
+# which may want them. sweep, rerun, study and claims keep Dask.
 NO_DASK_COMMANDS = frozenset({"run", "check", "figures", "animate", "compare", "summary", "bounds", "converge",
-                              "claims", "scenarios"})
+                              "scenarios"})
 
 
 def _hide_dask(argv: list[str]) -> None:

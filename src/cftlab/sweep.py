@@ -16,7 +16,10 @@ Output directory::
 
 With ``summarize`` (a module-level function ``Dataset -> dict``), each worker reduces its samples to that
 dictionary at full recorded resolution and stores ``samples/NNNNNN.json`` instead of the trajectory; there
-is then no ``sweep.nc`` (``cftlab study learning`` works this way).
+is then no ``sweep.nc`` (``cftlab study learning`` works this way). With ``task`` (a module-level function
+``(Scenario, seed) -> dict``) the worker calls it once per sample instead of integrating the scenario itself:
+a task may run several simulations of its own per sample (``cftlab claims`` draws a model perturbation from
+the seed and runs every controller variant on it); its dictionary is stored the same way.
 
 A sweep that is interrupted and started again with the same arguments skips finished samples.
 """
@@ -100,7 +103,7 @@ class SweepPlan:
     seed: int
     grid: list[tuple[str, list[Any]]] = field(default_factory=list)
     batch: int = 8
-    store: str = "datasets"   # or "metrics:<module>:<function>" (see run_sweep's summarize)
+    store: str = "datasets"   # or "metrics:<module>:<function>" (run_sweep's summarize), "task:<module>:<function>"
 
     def __post_init__(self) -> None:
         if self.batch < 1:
@@ -156,6 +159,8 @@ def _run_chunk(scenario_toml: str, point: dict[str, Any], seeds: list[int], indi
 
     A divergence fails only the sample that diverged (the others are run again without it).
     """
+    if store.startswith("task:"):
+        return _run_task_chunk(scenario_toml, point, seeds, indices, allow_python, store)
     from .simulation import simulate_batch_tolerant
 
     summarize = _summarizer(store)
@@ -170,6 +175,26 @@ def _run_chunk(scenario_toml: str, point: dict[str, Any], seeds: list[int], indi
         else:
             r.ds.attrs["sample"] = idx
             out.append((idx, "ok", r.ds))
+    return out
+
+
+def _run_task_chunk(scenario_toml: str, point: dict[str, Any], seeds: list[int], indices: list[int],
+                    allow_python: bool, store: str) -> list[tuple[int, str, Any]]:
+    """Worker of a ``task`` sweep: ``task(scenario, seed)`` per sample; a cftlab error (a diverged run, a
+    perturbation outside a rule) fails that sample only, with its one-line message."""
+    import importlib
+
+    from .errors import CftlabError
+
+    _, mod, fn = store.split(":")
+    task = getattr(importlib.import_module(mod), fn)
+    sc = _scenario_for(scenario_toml, point, allow_python)
+    out: list[tuple[int, str, Any]] = []
+    for idx, seed in zip(indices, seeds, strict=True):
+        try:
+            out.append((idx, "ok", task(sc, seed)))
+        except CftlabError as exc:
+            out.append((idx, "failed", str(exc)))
     return out
 
 
@@ -244,7 +269,8 @@ def _done(out: Path, idx: int) -> bool:
 def run_sweep(scenario: Any, samples: int, seed: int, out: str | os.PathLike[str], *,
               grid: Sequence[tuple[str, list[Any]]] | None = None, workers: int = 1, scheduler: str | None = None,
               batch: int = 8, progress: bool = True, max_chunks: int | None = None,
-              summarize: Callable[[Any], dict[str, Any]] | None = None) -> dict[str, Any]:
+              summarize: Callable[[Any], dict[str, Any]] | None = None,
+              task: Callable[[Any, int], dict[str, Any]] | None = None) -> dict[str, Any]:
     """Run (or resume) a sweep; see the module docstring for the layout of ``out``.
 
     Parameters
@@ -266,6 +292,9 @@ def run_sweep(scenario: Any, samples: int, seed: int, out: str | os.PathLike[str
     summarize : callable, optional
         A module-level function ``Dataset -> dict`` of JSON numbers: store its value per sample instead of
         the trajectory (see the module docstring).
+    task : callable, optional
+        A module-level function ``(Scenario, seed) -> dict`` of JSON numbers run once per sample instead of the
+        scenario's own integration (not with ``summarize``); stored like ``summarize``'s dictionary.
 
     Returns
     -------
@@ -280,10 +309,14 @@ def run_sweep(scenario: Any, samples: int, seed: int, out: str | os.PathLike[str
         for v in vals:
             sc.with_overrides({key: v})
     store = "datasets"
-    if summarize is not None:
-        store = f"metrics:{summarize.__module__}:{summarize.__qualname__}"
-        if "." in summarize.__qualname__ or summarize.__module__ == "__main__":
-            raise ConfigError(f"summarize = {summarize.__qualname__}: expected a module-level function of an "
+    if summarize is not None and task is not None:
+        raise ConfigError("run_sweep: give summarize or task, not both")
+    for what, fn in (("summarize", summarize), ("task", task)):
+        if fn is None:
+            continue
+        store = f"{'metrics' if what == 'summarize' else 'task'}:{fn.__module__}:{fn.__qualname__}"
+        if "." in fn.__qualname__ or fn.__module__ == "__main__":
+            raise ConfigError(f"{what} = {fn.__qualname__}: expected a module-level function of an "
                               "importable module (workers import it by name)")
     plan = SweepPlan(sc.to_toml(), samples, seed, grid, batch, store)
     for p in plan.points:

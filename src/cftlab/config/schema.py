@@ -21,7 +21,8 @@ from ..model.events import event_config
 from ..model.local.hfna import HFNAConfig
 from ..model.observer import ObserverConfig
 
-__all__ = ["ControllerBase", "GraphCfg", "InitialCfg", "ScenarioBase", "SimulationCfg", "scenario_model"]
+__all__ = ["ControllerBase", "GraphCfg", "InitialCfg", "ScenarioBase", "SimulationCfg", "UncertaintyCfg",
+           "scenario_model"]
 
 PosFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
@@ -143,6 +144,41 @@ class InitialCfg(Config):
         return isinstance(getattr(self, name)[0], list)
 
 
+class UncertaintyCfg(Config):
+    """``uncertainty``: what one sample of ``cftlab claims`` draws besides the initial state (docs/claims.md).
+
+    Every range is ``[low, high]``, drawn uniformly and independently from the sample's seed; ``scale`` stretches
+    each range about its centre (the half-width times ``scale``) and the ranges ``initial.q`` and ``initial.qd``
+    with them. ``nominal_ratio`` maps a key of ``robots.true`` to the range of nominal / true, drawn per robot
+    (the nominal model's error); ``disturbance_phase`` is added to each axis's phase (rad); ``edge_weight``
+    multiplies every intra-cluster a_ij and every b_i, and every group of inter-cluster edges from one cluster into
+    one robot by one common factor (so Assumption 2's zero sums hold; signs and structure, so Assumption 1, are
+    kept)."""
+
+    scale: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 1.0
+    nominal_ratio: dict[str, Pair] = Field(default_factory=dict)
+    disturbance_phase: Pair = Field(default_factory=lambda: [0.0, 0.0])
+    edge_weight: Pair = Field(default_factory=lambda: [1.0, 1.0])
+
+    @model_validator(mode="after")
+    def _ranges(self) -> UncertaintyCfg:
+        for name, (lo, hi) in [*((f"nominal_ratio.{k}", v) for k, v in self.nominal_ratio.items()),
+                               ("disturbance_phase", self.disturbance_phase), ("edge_weight", self.edge_weight)]:
+            if lo > hi:
+                raise RuleError(name, f"= [{lo}, {hi}]: expected [low, high] with low <= high")
+            if name != "disturbance_phase":
+                low = self.scaled(lo, hi)[0]
+                if not low > 0:
+                    raise RuleError(name, f"= [{lo}, {hi}] at scale = {self.scale:g} reaches {low:g}: expected a "
+                                    "range above 0 (a ratio or weight of 0 or below removes a mass or an edge)")
+        return self
+
+    def scaled(self, lo: float, hi: float) -> tuple[float, float]:
+        """``[low, high]`` stretched by ``scale`` about its centre."""
+        c, w = (lo + hi) / 2, (hi - lo) / 2 * self.scale
+        return c - w, c + w
+
+
 class ControllerBase(HFNAConfig):
     """The ``controller`` table: ``kind``, the HFNA gains at the top level (shared by the sliding-mode kinds:
     ``beta``, ``sign``, ``boundary_layer``), one sub-table per other kind (``pd``, ``ntsm``, ...)."""
@@ -214,6 +250,7 @@ class ScenarioBase(Config):
     observer: ObserverConfig = Field(default_factory=ObserverConfig)
     initial: InitialCfg = Field(default_factory=InitialCfg)
     events: list[event_config] = Field(default_factory=list)   # type: ignore[valid-type]
+    uncertainty: UncertaintyCfg | None = None   # cftlab claims: the sample distribution (None: initial state only)
 
     _source: str = PrivateAttr(default="<memory>")
     _allow_python: bool | None = PrivateAttr(default=False)
@@ -278,6 +315,14 @@ class ScenarioBase(Config):
             for i, row in enumerate(rows):
                 if len(row) != d:
                     return [(f"initial.{name}.{i}", f"= {row}: expected d = {d} values")]
+        unc = self.uncertainty
+        if unc is not None:
+            true = self.robots.true.model_dump()  # type: ignore[attr-defined]
+            for key in unc.nominal_ratio:
+                v = true.get(key)
+                if not (isinstance(v, list) and v and all(isinstance(x, int | float) for x in v)):
+                    return [(f"uncertainty.nominal_ratio.{key}", f"is not a numeric per-robot key of robots.true "
+                             f"(keys: {', '.join(k for k, x in true.items() if isinstance(x, list))})")]
         from ..model.events import check_events
 
         bad = check_events(self)
