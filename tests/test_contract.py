@@ -64,6 +64,7 @@ def test_a_one_joint_pendulum_from_outside_the_package_runs_compiled_under_sloti
                                    pinned={1: 1.0}, clusters=[[1, 2, 3, 4]], index_base=1)
     data = _slotine().with_topology(topo).to_dict()
     data.pop("disturbance")
+    data.pop("uncertainty", None)   # the paper's ranges name the two-link arm's parameters
     data["robots"] = {"model": "contract-pendulum", "g": 9.8, "true": {"m": [1.0, 1.1, 1.2, 1.3], "lc": [0.5]},
                       "nominal": {"m": [0.9], "lc": [0.5]}}
     data["leaders"] = [{"kind": "sinusoid", "amplitude": [0.8], "omega": [0.5]}]

@@ -114,6 +114,7 @@ topo = cft.Topology.from_edges(4, edges=[(1, 2, 1.0), (2, 3, 1.0), (3, 4, 1.0), 
 def one_joint(model: str, true: dict, nominal: dict) -> Any:
     data = cft.load_scenario("paper").with_topology(topo).to_dict()
     data.pop("disturbance")
+    data.pop("uncertainty", None)   # the paper's uncertainty ranges name the two-link arm's parameters
     data["robots"] = {"model": model, "g": 9.8, "true": true, "nominal": nominal}
     data["leaders"] = [{"kind": "sinusoid", "amplitude": [0.8], "omega": [0.5]}]
     data["formation"]["offsets"] = [[0.15], [0.05], [-0.05], [-0.15]]
