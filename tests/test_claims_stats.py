@@ -146,7 +146,7 @@ def test_paper_regime_labels_the_tanh_conditional_varpi_claim(tmp_path):
     res = claims.claims_table(1, 0, tmp_path / "c", regimes=[_short("paper", 6.0)])
     by = {(r["key"], r["baseline"]): r for r in res["records"]}
     v = by[("varpi", None)]
-    assert v["by_design"] is None and "ŝ never reaches 0" in v["conditional_on"]
+    assert v["by_design"] is None and "tanh boundary layer" in v["conditional_on"]
     assert v["exact_sign"]["samples"] == 1
     assert not any("paper's β" in (r["baseline"] or "") for r in res["records"])
     assert by[("khat", None)]["verdict"] != "holds by design"
@@ -154,8 +154,11 @@ def test_paper_regime_labels_the_tanh_conditional_varpi_claim(tmp_path):
 
 def test_sizes_and_figure(tmp_path):
     res = claims.claims_by_size([0.5, 1.0], 2, 0, tmp_path / "s", regimes=[_short(t_end=6.0)])
-    assert {(r["size"], r["key"]) for r in res["rows"]} == {(s, k) for s in (0.5, 1.0) for k in ("band", "error")}
+    keys = ("khat", "varpi", "smooth", "observer", "band", "error")
+    assert {(r["size"], r["key"]) for r in res["rows"]} == {(s, k) for s in (0.5, 1.0) for k in keys}
     assert all(r["samples"] == 2 for r in res["rows"])
+    assert {r["key"] for r in res["rows"] if r["plot"]} == {"khat", "varpi", "smooth"}
+    assert all(r["exact_sign"] for r in res["rows"] if r["key"] == "smooth")
     fig = claims.plot_sizes(res)
     assert len(fig.axes) == 3
     fig.savefig(tmp_path / "s.png")

@@ -90,7 +90,7 @@ def _variants(sc: Any) -> dict[str, dict[str, Any]]:
 
 
 VARIANTS = ("hfna", "designed", "matched", "paper_beta", "alpha1_0", "alpha2_0", "sign_hfna", "sign_designed")
-CORE_VARIANTS = ("hfna", "designed", "matched")     # the success-rate-against-size figure
+SIZE_VARIANTS = ("hfna", "matched", "sign_hfna", "sign_designed")     # the success-rate-against-size figure
 
 
 # ---------------------------------------------------------------------------------------------- intervals
@@ -107,7 +107,7 @@ def wilson(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float
     den = 1 + z * z / n
     mid = (p + z * z / (2 * n)) / den
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return max(0.0, mid - half), min(1.0, mid + half)
+    return (0.0 if k == 0 else max(0.0, mid - half)), (1.0 if k == n else min(1.0, mid + half))
 
 
 def clopper_pearson(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
@@ -267,10 +267,10 @@ def sample_task(sc: Any, seed: int) -> dict[str, Any]:
     return _sample(sc, seed, VARIANTS)
 
 
-def core_task(sc: Any, seed: int) -> dict[str, Any]:
-    """:func:`sample_task` with :data:`CORE_VARIANTS` only (hfna, the designed and the matched baseline): the
-    samples of the success-rate-against-size figure."""
-    return _sample(sc, seed, CORE_VARIANTS)
+def size_task(sc: Any, seed: int) -> dict[str, Any]:
+    """:func:`sample_task` with :data:`SIZE_VARIANTS` only (hfna, the matched baseline and the exact-sign pair):
+    the samples of the success-rate-against-size figure."""
+    return _sample(sc, seed, SIZE_VARIANTS)
 
 
 # ---------------------------------------------------------------------------------------------- the claims
@@ -362,7 +362,7 @@ def _rules(sc: Any, T_e: float) -> list[dict[str, Any]]:
                               "by α2 sup||ŝ||₁ / λ and lets it relax") if c.leakage > 0 else \
             f"the projection ϖ̂ <= {c.varpi_max:g} (controller.varpi_max) enforces it"
     elif tanh:
-        varpi["conditional_on"] = cond + ": ŝ never reaches 0 inside it, so ϖ̂̇ = α2||ŝ||₁ > 0 always"
+        varpi["conditional_on"] = cond
         if "sign_hfna" in variants:
             varpi["exact_sign"] = {"test": lambda r: None if _num(r, "sign_hfna.varpi_growth") is None else
                                    _num(r, "sign_hfna.varpi_growth") < 0.01,
@@ -406,7 +406,8 @@ def _records(regime: str, sc: Any, rows: list[dict[str, Any]], T_e: float) -> li
         st = _stats(rows, rule["test"], rule["value"])
         rec: dict[str, Any] = {"claim": rule["claim"], "key": rule["key"], "figure": rule["figure"],
                                "regime": regime, "criterion": CRITERIA[rule["key"]],
-                               "baseline": rule.get("baseline"), "quantity": rule["what"], "unit": rule["unit"],
+                               "baseline": rule.get("baseline"), "baseline_variant": rule.get("baseline_variant"),
+                               "quantity": rule["what"], "unit": rule["unit"],
                                **st, "measured_verdict": st["verdict"], "by_design": rule.get("by_design"),
                                "conditional_on": rule.get("conditional_on"), "exact_sign": None}
         if rule.get("by_design"):
@@ -514,26 +515,75 @@ def _cell_rate(r: dict[str, Any]) -> str:
     return f"{r['successes']}/{r['samples']} [{r['ci_low']:.2f}, {r['ci_high']:.2f}]"
 
 
+def _depends_on_tanh(r: dict[str, Any]) -> bool:
+    """True when the exact-sign success rate's interval does not overlap the tanh one's: the result depends on the
+    substitution."""
+    es = r["exact_sign"]
+    return es["ci_low"] > r["ci_high"] or es["ci_high"] < r["ci_low"]
+
+
+def _tanh_note(r: dict[str, Any]) -> str:
+    """What a verdict that rests on the tanh layer says: the exact-sign result beside it, or that it was not run."""
+    es = r.get("exact_sign")
+    if not r.get("conditional_on"):
+        return ""
+    if not es:
+        return " (with the tanh layer; the exact sign is compared against the same-β baseline)"
+    rate = f"{es['successes']}/{es['samples']} [{es['ci_low']:.2f}, {es['ci_high']:.2f}], median {_fmt(es['median'])}"
+    if _depends_on_tanh(r):
+        return f" — conditional on the tanh layer; with the exact sign in both: {rate}, **{es['verdict']}**"
+    return f"; with the exact sign in both: {rate}, **{es['verdict']}** (it does not depend on the tanh layer)"
+
+
 def _verdict_cell(r: dict[str, Any]) -> str:
     v = f"**{r['verdict']}**"
     if r["verdict"] == "holds by design":
-        v += f" ({r['by_design']}; measured: {r['measured_verdict']})"
-    if r.get("conditional_on"):
-        v += " — conditional on the tanh layer"
+        v += f" ({r['by_design']}; the criterion measured: {r['measured_verdict']})"
+    return v + _tanh_note(r)
+
+
+def _short_verdict(r: dict[str, Any]) -> str:
+    v = f"**{r['verdict']}**"
+    if r["verdict"] == "holds by design":
+        v += " (" + ("K̂ projection" if r["key"] == "khat" else "ϖ̂ leakage" if "leakage" in r["by_design"]
+                     else "ϖ̂ projection") + ")"
     es = r.get("exact_sign")
-    if es:
-        v += f"; exact sign: {es['successes']}/{es['samples']} [{es['ci_low']:.2f}, {es['ci_high']:.2f}], " \
-             f"median {_fmt(es['median'])}, **{es['verdict']}**"
+    if r.get("conditional_on") and es:
+        v += (" — conditional on the tanh layer" if _depends_on_tanh(r) else "") + \
+            f"; exact sign: {es['successes']}/{es['samples']}, **{es['verdict']}**"
+    elif r.get("conditional_on"):
+        v += " (tanh layer)"
     return v
 
 
-def markdown(res: dict[str, Any]) -> str:
-    """The claims table as Markdown (README.md, docs/claims.md): one row per claim, regime and baseline."""
+SHORT = {"designed": "same β", "matched": "matched β", "paper_beta": "β = 50", "alpha1_0": "α1 = 0",
+         "alpha2_0": "α2 = 0"}
+
+
+def markdown(res: dict[str, Any], compact: bool = False) -> str:
+    """The claims table as Markdown: one row per claim, regime and baseline (docs/claims.md); ``compact``: one row
+    per claim and regime, the comparison against the same-β baseline with the fair baselines' k/N and verdicts
+    beside it (README.md)."""
     lines = [f"{res['samples']} samples per regime (root seed {res['seed']}); success rate k/N with its "
              f"{res['interval']} interval; reproduced when the interval's lower end is ≥ {res['threshold']:g}, "
-             f"not reproduced when its upper end is below it, else inconclusive.", "",
-             "| claim | source | regime | baseline | measured | k/N [95 % CI] | verdict |",
-             "|---|---|---|---|---|---|---|"]
+             f"not reproduced when its upper end is below it, else inconclusive.", ""]
+    if compact:
+        lines[0] += (" A comparison's k/N and verdict are against ft-no-compensation at the same β; the last column "
+                     "gives them against the fair baselines (matched β = β + max ϖ̂, the paper's β = 50, the "
+                     "ablations α1 = 0 and α2 = 0).")
+        lines += ["| claim | regime | k/N [95 % CI] | verdict | against the fair baselines |", "|---|---|---|---|---|"]
+        groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+        for r in res["records"]:
+            groups.setdefault((r["claim"], r["regime"]), []).append(r)
+        for (claim, regime), rs in groups.items():
+            main = rs[0]
+            fair = "; ".join(f"{SHORT.get(r.get('baseline_variant') or '', r['baseline'])}: "
+                             f"{r['successes']}/{r['samples']} {r['verdict']}" for r in rs[1:]) or "–"
+            cells = [claim, f"`{regime}`", _cell_rate(main), _short_verdict(main), fair]
+            lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+        return "\n".join(lines)
+    lines += ["| claim | source | regime | baseline | measured | k/N [95 % CI] | verdict |",
+              "|---|---|---|---|---|---|---|"]
     for r in res["records"]:
         cells = [r["claim"], r["figure"], f"`{r['regime']}`", r["baseline"] or "–", _measured(r), _cell_rate(r),
                  _verdict_cell(r)]
@@ -542,14 +592,17 @@ def markdown(res: dict[str, Any]) -> str:
 
 
 # ---------------------------------------------------------------------------------------------- sizes
-SIZE_CLAIMS = (("band", None), ("error", "designed"), ("error", "matched"))
+# (claim key, baseline variant, exact sign): plotted, where the rate is neither 0 nor 1 at size 1; then tabulated
+SIZE_CLAIMS = (("khat", None, False), ("varpi", None, False), ("smooth", "designed", True))
+SIZE_TABLE = (("observer", None, False), ("band", None, False), ("error", "matched", False))
 
 
 def claims_by_size(sizes: Sequence[float], samples: int = 40, seed: int = 0, out: str | Path = "runs/claims-sizes",
                    workers: int = 1, scheduler: str | None = None, regimes: Sequence[str | Any] = REGIMES,
                    progress: bool = False, batch: int = 2) -> dict[str, Any]:
-    """Success rates of the claims of :data:`SIZE_CLAIMS` against the uncertainty's size (``uncertainty.scale``,
-    a sweep grid), ``samples`` per size and regime, with :func:`core_task`; returns ``{"sizes", "rows": [...]}``."""
+    """Success rates of the claims of :data:`SIZE_CLAIMS` and :data:`SIZE_TABLE` against the uncertainty's size
+    (``uncertainty.scale``, a sweep grid), ``samples`` per size and regime, with :func:`size_task`; returns
+    ``{"sizes", "rows": [...]}`` (a row's ``plot`` says whether the figure shows it)."""
     from .bounds import observer_time
     from .sweep import run_sweep
 
@@ -562,18 +615,25 @@ def claims_by_size(sizes: Sequence[float], samples: int = 40, seed: int = 0, out
             sc.with_overrides({"uncertainty.scale": s})      # every size validated before anything runs
     for sc in scs:
         run_sweep(sc, samples, seed, out / sc.name, grid=[("uncertainty.scale", sizes)], workers=workers,
-                  scheduler=scheduler, batch=batch, progress=progress, task=core_task)
+                  scheduler=scheduler, batch=batch, progress=progress, task=size_task)
     for sc in scs:
         rows = _read(out / sc.name)
         T_e = observer_time(sc)
         for p, s in enumerate(sizes):
             part = rows[p * samples:(p + 1) * samples]
             rules = _rules(sc.with_overrides({"uncertainty.scale": s}), T_e)
-            for key, base in SIZE_CLAIMS:
-                rule = next(r for r in rules if r["key"] == key and r.get("baseline_variant") == base)
-                st = _stats(part, rule["test"], rule["value"])
-                result["rows"].append({"regime": sc.name, "size": s, "claim": rule["claim"], "key": key,
-                                       "baseline": rule.get("baseline"), **st})
+            for plot, table in ((True, SIZE_CLAIMS), (False, SIZE_TABLE)):
+                for key, base, exact in table:
+                    rule = next(r for r in rules if r["key"] == key and r.get("baseline_variant") == base)
+                    if exact and "exact_sign" not in rule:
+                        continue
+                    test, value = ((rule["exact_sign"]["test"], rule["exact_sign"]["value"]) if exact else
+                                   (rule["test"], rule["value"]))
+                    st = _stats(part, test, value)
+                    claim = rule["claim"] + (", exact sign in both" if exact else "")
+                    result["rows"].append({"regime": sc.name, "size": s, "claim": claim, "key": key,
+                                           "baseline": rule.get("baseline"), "exact_sign": exact,
+                                           "by_design": rule.get("by_design"), "plot": plot, **st})
     return result
 
 
@@ -584,32 +644,38 @@ def plot_sizes(res: dict[str, Any]):
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    keys = []
+    claims_shown = []
     for r in res["rows"]:
-        k = (r["claim"], r["baseline"])
-        if k not in keys:
-            keys.append(k)
-    fig, axes = plt.subplots(1, len(keys), figsize=(4.6 * len(keys), 4.0), constrained_layout=True, squeeze=False,
-                             sharey=True)
-    for ax, (claim, base) in zip(axes[0], keys, strict=True):
-        for m, regime in zip("os", sorted({r["regime"] for r in res["rows"]}), strict=False):
-            rs = [r for r in res["rows"] if r["claim"] == claim and r["baseline"] == base and r["regime"] == regime]
+        if r.get("plot", True) and r["claim"] not in claims_shown:
+            claims_shown.append(r["claim"])
+    regimes = sorted({r["regime"] for r in res["rows"]})
+    style = {g: (m, c) for g, m, c in zip(regimes, "os^v", ("tab:blue", "tab:orange", "tab:green", "tab:red"),
+                                           strict=False)}
+    fig, axes = plt.subplots(1, len(claims_shown), figsize=(4.8 * len(claims_shown), 4.2), constrained_layout=True,
+                             squeeze=False, sharey=True)
+    for ax, claim in zip(axes[0], claims_shown, strict=True):
+        base = None
+        for regime in regimes:
+            rs = [r for r in res["rows"] if r["claim"] == claim and r["regime"] == regime and r.get("plot", True)]
             if not rs:
                 continue
+            base = base or rs[0]["baseline"]
             x = np.array([r["size"] for r in rs])
             p = np.array([r["successes"] / r["samples"] for r in rs])
             lo, hi = np.array([r["ci_low"] for r in rs]), np.array([r["ci_high"] for r in rs])
-            ax.errorbar(x, p, yerr=[p - lo, hi - p], marker=m, capsize=3, label=regime)
+            m, c = style[regime]
+            label = regime + (" (holds by design)" if rs[0].get("by_design") else "")
+            ax.errorbar(x, p, yerr=[p - lo, hi - p], marker=m, color=c, capsize=3, label=label)
         ax.axhline(THRESHOLD, color="k", ls=":", lw=1)
-        ax.text(ax.get_xlim()[0], THRESHOLD, f" threshold {THRESHOLD:g}", va="bottom", fontsize=8)
         ax.axvline(1.0, color="0.6", ls="--", lw=0.8)
-        ax.set_ylim(-0.03, 1.03)
-        ax.set_xlabel("uncertainty size (uncertainty.scale; 1 = the table's ranges)")
-        title = claim if base is None else f"{claim}\nagainst {base}"
+        ax.set_ylim(-0.03, 1.08)
+        ax.set_xlabel("uncertainty size (uncertainty.scale;\n1 = the scenario's ranges)")
+        title = claim if base is None else f"{claim}\n(against ft-no-compensation at the same β)"
         ax.set_title(title, fontsize=9)
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8, loc="lower left")
-    axes[0][0].set_ylabel(f"success rate k/N ({res['interval']} 95 % interval)")
-    fig.suptitle(f"Claims against the size of the uncertainty: {res['samples']} samples per point "
+        ax.legend(fontsize=8, loc="center right")
+    axes[0][0].set_ylabel(f"success rate k/N, {res['interval']} 95 % interval")
+    axes[0][0].text(axes[0][0].get_xlim()[0], THRESHOLD + 0.01, f" threshold {THRESHOLD:g}", va="bottom", fontsize=8)
+    fig.suptitle(f"Success rate against the size of the uncertainty: {res['samples']} samples per point and regime "
                  f"(root seed {res['seed']})", fontsize=11)
     return fig

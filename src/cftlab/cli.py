@@ -1213,8 +1213,9 @@ def claims(samples: Annotated[int, typer.Option(help="Samples of the uncertainty
            out: Annotated[Path, typer.Option(help="Sweep directories, one per regime (resumable).")]
            = Path("runs/claims"),
            json_: Annotated[Path | None, typer.Option("--json", help="Write the records as JSON here.")] = None,
-           markdown: Annotated[bool, typer.Option(help="Print the table as Markdown (README.md, docs/claims.md).")]
-           = False,
+           markdown: Annotated[bool, typer.Option(help="Print the table as Markdown (docs/claims.md).")] = False,
+           compact: Annotated[bool, typer.Option(help="With --markdown: claim, regime, baseline, k/N and verdict "
+                                                 "only (README.md).")] = False,
            from_: Annotated[Path | None, typer.Option("--from", help="Print a stored --json file instead of "
                                                       "running.")] = None,
            sizes: Annotated[str | None, typer.Option(help="Also run the success rate against the uncertainty's "
@@ -1264,7 +1265,7 @@ def claims(samples: Annotated[int, typer.Option(help="Samples of the uncertainty
     from .claims import markdown as to_markdown
 
     if markdown:
-        typer.echo(to_markdown(res))
+        typer.echo(to_markdown(res, compact=compact))
         return
     con = _console()
     con.print(_claims_table(res))
