@@ -186,6 +186,9 @@ def test_task_sweep_fails_only_the_failing_sample_and_resumes(tmp_path):
     assert all(r["error"] == "odd seed refused (test)" for r in rows if r["status"] == "failed")
     with pytest.raises(cft.errors.ConfigError, match="give summarize or task, not both"):
         run_sweep(_short(), 1, 0, tmp_path / "u", task=_failing_task, summarize=lambda ds: {})
+    r = CliRunner().invoke(app, ["rerun", str(tmp_path / "t"), "0"])     # one line, exit 2: not one run to redo
+    assert r.exit_code == 2
+    assert "is a sweep of the task tests.test_claims_stats._failing_task" in " ".join(r.output.split())
 
 
 def test_from_file_prints_the_stored_table(tmp_path):
@@ -219,3 +222,15 @@ def test_claims_bad_input_is_one_line_exit_2(tmp_path, args, message):
     assert r.exit_code == 2, r.output
     assert message.replace("{tmp}", str(tmp_path)) in " ".join(r.output.split()), r.output
     assert "Traceback" not in r.output and not (tmp_path / "o").exists()
+
+
+def test_dask_scheduler_gives_the_same_records(tmp_path):
+    """The samples do not depend on where they ran: two samples through a local Dask cluster equal the in-process
+    ones, record for record."""
+    distributed = pytest.importorskip("dask.distributed")
+    local = claims.claims_table(2, 9, tmp_path / "local", regimes=[_short()])
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        remote = claims.claims_table(2, 9, tmp_path / "dask", regimes=[_short()], scheduler=cluster.scheduler_address)
+    assert remote["records"] == local["records"]
+    assert remote["sweeps"]["paper-learning"]["computed"] == 2

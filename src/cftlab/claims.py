@@ -41,8 +41,8 @@ from typing import Any
 import numpy as np
 
 __all__ = ["CONFIDENCE", "CRITERIA", "INTERVAL", "REGIMES", "THRESHOLD", "VARIANTS", "claims_by_size",
-           "claims_table", "clopper_pearson", "markdown", "perturbation", "plot_sizes", "sample_task", "verdict",
-           "wilson"]
+           "claims_table", "clopper_pearson", "markdown", "perturbation", "plot_sizes", "sample_task", "size_task",
+           "verdict", "wilson"]
 
 REGIMES = ("paper", "paper-learning")
 THRESHOLD = 0.9      # a claim is reproduced when it holds on at least this fraction of the distribution

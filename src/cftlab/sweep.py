@@ -623,6 +623,11 @@ def rerun(out: str | os.PathLike[str], index: int, announce: Callable[[list[str]
     if not 0 <= index < plan.n_total:
         raise ConfigError(f"sample = {index}: expected 0..{plan.n_total - 1}")
     p, k = divmod(index, plan.samples)
+    if plan.store.startswith("task:"):   # a task's sample is several runs of its own, not one of this scenario
+        fn = plan.store.split(":", 1)[1].replace(":", ".")
+        raise ConfigError(f"sample = {index}: {str(out)!r} is a sweep of the task {fn} (seed {plan.seeds[k]}), whose "
+                          "sample is several runs on a system it draws, not one run of the stored scenario; "
+                          "cftlab.claims.perturbation(scenario, seed) gives that system")
     if mods and announce is not None:
         announce(mods)
     sc = _scenario_for(plan.scenario_toml, plan.points[p], allow_python=bool(mods))
