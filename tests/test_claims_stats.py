@@ -146,7 +146,7 @@ def test_paper_regime_labels_the_tanh_conditional_varpi_claim(tmp_path):
     res = claims.claims_table(1, 0, tmp_path / "c", regimes=[_short("paper", 6.0)])
     by = {(r["key"], r["baseline"]): r for r in res["records"]}
     v = by[("varpi", None)]
-    assert v["by_design"] is None and "ŝ never reaches 0" in v["conditional_on"]
+    assert v["by_design"] is None and "tanh boundary layer" in v["conditional_on"]
     assert v["exact_sign"]["samples"] == 1
     assert not any("paper's β" in (r["baseline"] or "") for r in res["records"])
     assert by[("khat", None)]["verdict"] != "holds by design"
@@ -154,8 +154,11 @@ def test_paper_regime_labels_the_tanh_conditional_varpi_claim(tmp_path):
 
 def test_sizes_and_figure(tmp_path):
     res = claims.claims_by_size([0.5, 1.0], 2, 0, tmp_path / "s", regimes=[_short(t_end=6.0)])
-    assert {(r["size"], r["key"]) for r in res["rows"]} == {(s, k) for s in (0.5, 1.0) for k in ("band", "error")}
+    keys = ("khat", "varpi", "smooth", "observer", "band", "error")
+    assert {(r["size"], r["key"]) for r in res["rows"]} == {(s, k) for s in (0.5, 1.0) for k in keys}
     assert all(r["samples"] == 2 for r in res["rows"])
+    assert {r["key"] for r in res["rows"] if r["plot"]} == {"khat", "varpi", "smooth"}
+    assert all(r["exact_sign"] for r in res["rows"] if r["key"] == "smooth")
     fig = claims.plot_sizes(res)
     assert len(fig.axes) == 3
     fig.savefig(tmp_path / "s.png")
@@ -183,6 +186,9 @@ def test_task_sweep_fails_only_the_failing_sample_and_resumes(tmp_path):
     assert all(r["error"] == "odd seed refused (test)" for r in rows if r["status"] == "failed")
     with pytest.raises(cft.errors.ConfigError, match="give summarize or task, not both"):
         run_sweep(_short(), 1, 0, tmp_path / "u", task=_failing_task, summarize=lambda ds: {})
+    r = CliRunner().invoke(app, ["rerun", str(tmp_path / "t"), "0"])     # one line, exit 2: not one run to redo
+    assert r.exit_code == 2
+    assert "is a sweep of the task tests.test_claims_stats._failing_task" in " ".join(r.output.split())
 
 
 def test_from_file_prints_the_stored_table(tmp_path):
@@ -216,3 +222,15 @@ def test_claims_bad_input_is_one_line_exit_2(tmp_path, args, message):
     assert r.exit_code == 2, r.output
     assert message.replace("{tmp}", str(tmp_path)) in " ".join(r.output.split()), r.output
     assert "Traceback" not in r.output and not (tmp_path / "o").exists()
+
+
+def test_dask_scheduler_gives_the_same_records(tmp_path):
+    """The samples do not depend on where they ran: two samples through a local Dask cluster equal the in-process
+    ones, record for record."""
+    distributed = pytest.importorskip("dask.distributed")
+    local = claims.claims_table(2, 9, tmp_path / "local", regimes=[_short()])
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        remote = claims.claims_table(2, 9, tmp_path / "dask", regimes=[_short()], scheduler=cluster.scheduler_address)
+    assert remote["records"] == local["records"]
+    assert remote["sweeps"]["paper-learning"]["computed"] == 2
