@@ -6,7 +6,7 @@
 from __future__ import annotations
 
 from .compose import entry, unbound
-from .linalg import add_coriolis
+from .linalg import computed_torque
 
 HAS_BIAS = False   # the model has a bias law (X = h), else a coriolis law (X = C)
 NF = 0             # rows of its features (0: none)
@@ -44,7 +44,7 @@ def mass_bias(P, Q, QD, M, H, C, F):
         else:
             coriolis(P, 0, Q[r], QD[r], C[r], f)
             gravity(P, 0, Q[r], H[r], f)
-            add_coriolis(C[r], QD[r], H[r])
+            computed_torque(C[r], H[r], QD[r], H[r])   # h = g + C qd
 
 
 @entry()

@@ -12,7 +12,7 @@ import math
 
 from .part import law
 
-__all__ = ["add_coriolis", "computed_torque", "lu_factor_inplace", "lu_solve_inplace", "solve_default", "spd_solve"]
+__all__ = ["computed_torque", "lu_factor_inplace", "lu_solve_inplace", "solve_default", "spd_solve"]
 
 
 @law
@@ -46,18 +46,6 @@ def spd_solve(M, b, x, d):
 
 
 @law
-def add_coriolis(C, qd, h):
-    r"""h += C q̇: the bias forces :math:`h=C(q,\dot q)\dot q+g(q)` composed from the Coriolis matrix C and the
-    gravity vector already in h (docs/model.md §5); per entry in the order j = 0, 1, ..."""
-    d = qd.shape[0]
-    for k in range(d):
-        u0 = h[k]
-        for j in range(d):
-            u0 += C[k, j] * qd[j]
-        h[k] = u0
-
-
-@law
 def solve_default(P, i, M, b, x):
     """The default ``solve`` law of a robot: Cholesky (``M`` is overwritten)."""
     spd_solve(M, b, x, M.shape[0])
@@ -66,7 +54,9 @@ def solve_default(P, i, M, b, x):
 @law
 def computed_torque(M0, h0, v, out):
     r"""The computed-torque term of the nominal model, :math:`h_0+M_0v` (``out`` of size d), shared by every
-    controller's :math:`\tau_{i,2}`."""
+    controller's :math:`\tau_{i,2}`; per entry in the order j = 0, 1, ... ``out`` may be ``h0`` itself (entry k
+    reads only h0[k] before writing out[k]): the engine composes the bias forces :math:`h=C\dot q+g` so, from the
+    gravity vector already in h (docs/model.md §5)."""
     d = out.shape[0]
     for k in range(d):
         t = h0[k]

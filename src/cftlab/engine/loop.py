@@ -43,7 +43,7 @@ import numpy as np
 
 from .compose import entry, inline, stage, unbound
 from .contract import Estimates, Measured, Nominal, Output, Own
-from .linalg import add_coriolis
+from .linalg import computed_torque
 from .stack import stack_array
 
 __all__ = ["ADAPTIVE_STATE"]
@@ -89,7 +89,7 @@ def true_bias_forces(P, i, q, qd, h, C, f):
     else:
         true_coriolis(P, i, q, qd, C, f)
         true_gravity(P, i, q, h, f)
-        add_coriolis(C, qd, h)
+        computed_torque(C, h, qd, h)   # h = g + C qd
 
 
 @inline
@@ -112,7 +112,7 @@ def nom_terms(P, i, q, qd, h, C, g, f):
         nom_gravity(P, i, q, g, f)
         for k in range(D):
             h[k] = g[k]
-        add_coriolis(C, qd, h)
+        computed_torque(C, h, qd, h)   # h = g + C qd
 
 
 # ------------------------------------------------------------------------------------------------ state arithmetic
