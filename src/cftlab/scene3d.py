@@ -44,6 +44,25 @@ def _resolve(fname: str, urdf_dir: Path) -> Path:
     return p if p.is_absolute() else urdf_dir / p
 
 
+def geometry_mesh(G: Any, load: Any, sections: int) -> Any:
+    """A trimesh of a URDF geometry ``G`` (yourdfpy): its mesh file by ``load(filename)`` (None: not read),
+    scaled; or its box, cylinder (``sections`` sides) or sphere; None when there is none."""
+    import trimesh
+
+    if G.mesh is not None:
+        mesh = load(G.mesh.filename)
+        if mesh is not None and G.mesh.scale is not None:
+            mesh.apply_scale(G.mesh.scale)
+        return mesh
+    if G.box is not None:
+        return trimesh.creation.box(G.box.size)
+    if G.cylinder is not None:
+        return trimesh.creation.cylinder(G.cylinder.radius, G.cylinder.length, sections=sections)
+    if G.sphere is not None:
+        return trimesh.creation.icosphere(2, G.sphere.radius)
+    return None
+
+
 @lru_cache(maxsize=8)
 def arm_meshes(urdf: str, joints: tuple[str, ...] | None, locked: tuple[tuple[str, float], ...] = (),
                max_triangles: int = 1500) -> ArmMeshes:
@@ -60,28 +79,21 @@ def arm_meshes(urdf: str, joints: tuple[str, ...] | None, locked: tuple[tuple[st
     links = {lk.name: lk for lk in u.robot.links}
     bodies, tris = [], []
     unread: list[str] = []   # mesh files the URDF names that are missing or of a format not read here
+
+    def read(fname: str) -> Any:
+        f = _resolve(fname, path.parent)
+        if f.is_file() and f.suffix.lower() in (".stl", ".obj", ".ply", ".off"):
+            return trimesh.load(str(f), force="mesh")
+        unread.append(fname)
+        return None
+
     for name, body, T in tree.link_frames:
         lk = links[name]
         for geoms in (lk.collisions, lk.visuals):
             found = False
             for g in geoms:
-                G = g.geometry
                 To = g.origin if g.origin is not None else np.eye(4)
-                mesh = None
-                if G.mesh is not None:
-                    f = _resolve(G.mesh.filename, path.parent)
-                    if f.is_file() and f.suffix.lower() in (".stl", ".obj", ".ply", ".off"):
-                        mesh = trimesh.load(str(f), force="mesh")
-                        if G.mesh.scale is not None:
-                            mesh.apply_scale(G.mesh.scale)
-                    else:
-                        unread.append(G.mesh.filename)
-                elif G.box is not None:
-                    mesh = trimesh.creation.box(G.box.size)
-                elif G.cylinder is not None:
-                    mesh = trimesh.creation.cylinder(G.cylinder.radius, G.cylinder.length, sections=16)
-                elif G.sphere is not None:
-                    mesh = trimesh.creation.icosphere(2, G.sphere.radius)
+                mesh = geometry_mesh(g.geometry, read, 16)
                 if mesh is None or len(mesh.faces) == 0:
                     continue
                 v = np.asarray(mesh.vertices, float)

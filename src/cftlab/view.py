@@ -229,37 +229,31 @@ def _urdf_visual_parts(cfg: Any) -> list[Part]:
     import yourdfpy
 
     from .model.robots.urdf import parse_urdf, resolve_path
-    from .scene3d import _resolve
+    from .scene3d import _resolve, geometry_mesh
 
     tree = parse_urdf(cfg.urdf, list(cfg.joints) if cfg.joints is not None else None, dict(cfg.locked))
     path = resolve_path(cfg.urdf)
     u = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False, load_collision_meshes=False)
     links = {lk.name: lk for lk in u.robot.links}
+
+    def read(fname: str) -> Any:
+        f = _resolve(fname, path.parent)
+        if not f.is_file():
+            return None
+        try:
+            with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+                return trimesh.load(str(f), force="mesh")
+        except Exception:   # a format trimesh cannot read here (COLLADA without pycollada)
+            return None
+
     per_body: dict[int, list[tuple[Arr, NDArray[np.int64]]]] = {}
     for name, body, T in tree.link_frames:
         for g in links[name].visuals:
-            G = g.geometry
             A = T @ (g.origin if g.origin is not None else np.eye(4))
-            if G.mesh is not None:
-                f = _resolve(G.mesh.filename, path.parent)
-                if not f.is_file():
-                    return []
-                try:
-                    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-                        mesh = trimesh.load(str(f), force="mesh")
-                except Exception:   # a format trimesh cannot read here (COLLADA without pycollada)
-                    return []
-                if G.mesh.scale is not None:
-                    mesh.apply_scale(G.mesh.scale)
-            elif G.box is not None:
-                mesh = trimesh.creation.box(G.box.size)
-            elif G.cylinder is not None:
-                mesh = trimesh.creation.cylinder(G.cylinder.radius, G.cylinder.length, sections=24)
-            elif G.sphere is not None:
-                mesh = trimesh.creation.icosphere(2, G.sphere.radius)
-            else:
-                continue
-            if len(mesh.faces) == 0:
+            mesh = geometry_mesh(g.geometry, read, 24)
+            if mesh is None and g.geometry.mesh is not None:   # a visual mesh not read: the collision ones instead
+                return []
+            if mesh is None or len(mesh.faces) == 0:
                 continue
             v = np.asarray(mesh.vertices, float) @ A[:3, :3].T + A[:3, 3]
             per_body.setdefault(body, []).append((v, np.asarray(mesh.faces)))
