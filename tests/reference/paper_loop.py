@@ -433,3 +433,63 @@ class ReferenceLoop:
                 times.append(k * dt)
                 states.append(self.unpack(x))
         return np.asarray(times), states
+
+    # ------------------------------------------------------------------------------------------ sampled data
+    def integrate_sampled(self, state: dict[str, np.ndarray], t_end: float, dt: float, period: float,
+                          delay: bool = False, obs_period: float | None = None, resolution: float | None = None,
+                          velocity: str = "exact", method: str = "rk4") -> dict[str, np.ndarray]:
+        r"""RK4 (or ``rkcS``) from t = 0 to t_end of the plant under a sampled controller (zero-order hold),
+        written out apart from :meth:`integrate`: at :math:`t_k=kT` the law on
+        :math:`q_m=\Delta\lfloor q/\Delta+1/2\rceil` (with a resolution) and :math:`\dot q_m` (the plant's, or
+        :math:`(q_m(t_k)-q_m(t_{k-1}))/T`), its adaptive state advanced by :math:`T` times its derivative, its
+        torque held until :math:`t_{k+1}` (with ``delay``, from :math:`t_{k+1}` until :math:`t_{k+2}`); with
+        ``obs_period``, the observer is the forward-Euler recursion of its period, held between its samples.
+        Returns the final state."""
+        n, kc = round(t_end / dt), round(period / dt)
+        ko = round(obs_period / dt) if obs_period else 0
+        st = {k: np.array(v, float) for k, v in state.items()}
+
+        def quant(q: np.ndarray) -> np.ndarray:
+            return q if not resolution else resolution * np.floor(q / resolution + 0.5)
+
+        hold = np.zeros((self.N, self.d))
+        pending = np.zeros((self.N, self.d))
+        q_prev = quant(st["q"])
+
+        def f(t: float, x: np.ndarray) -> np.ndarray:   # plant (and a continuous observer) under the held torque
+            s = self.unpack(x)
+            psi = self.actuator(hold)
+            H, C, G = self.arm_terms(s["q"], s["qd"])
+            rhs = psi - np.einsum("nij,nj->ni", C, s["qd"]) - G - self.disturbance(t)
+            dx = {k: np.zeros_like(v) for k, v in s.items()}
+            dx["q"], dx["qd"] = s["qd"], np.linalg.solve(H, rhs[..., None])[..., 0]
+            if not ko:
+                dx["xi"] = self.observer(t, s["xi"])
+            return self.pack(dx)
+
+        for k in range(n):
+            t = k * dt
+            if k % kc == 0:
+                qm = quant(st["q"])
+                qdm = (qm - q_prev) / period if velocity == "difference" else st["qd"]
+                c = self.control(t, qm, qdm, st["xi"], st["Khat"], st["varpi"])
+                st["Khat"] = st["Khat"] + period * c["dK"]
+                st["varpi"] = st["varpi"] + period * c["dvarpi"]
+                new = c["tau1"] + c["tau2"]
+                if delay:
+                    hold, pending = pending, new
+                else:
+                    hold = new
+                q_prev = qm
+            if ko and k % ko == 0:
+                st["xi"] = st["xi"] + obs_period * self.observer(t, st["xi"])
+            x = self.pack(st)
+            if method.startswith("rkc"):
+                st = self.unpack(rkc_step(f, t, x, dt, int(method[3:])))
+                continue
+            k1 = f(t, x)
+            k2 = f(t + dt / 2, x + (dt / 2) * k1)
+            k3 = f(t + dt / 2, x + (dt / 2) * k2)
+            k4 = f(t + dt, x + dt * k3)
+            st = self.unpack(x + (dt / 6) * (k1 + 2 * k2 + 2 * k3 + k4))
+        return st

@@ -164,9 +164,15 @@ def build_system(sc: Any, check_graph: bool = True) -> Any:
         events = _part("events", lambda: EventSet(sc, topo, d))
         if check_graph:
             check_intervals(sc, events)
+    from ..model.sampling import Sampling
+
+    act = _part("actuator", lambda: Actuator(sc.actuator, dof=d, effort=getattr(getattr(plant, "tree", None),
+                                                                               "effort", None),
+                                                 robot=sc.robots.model))
+    sampling = Sampling(sc.controller.period, sc.controller.delay, sc.observer.period, sc.sensors, d)
     system = System(topo, leaders, plant, nominal, np.asarray(sc.formation.offsets, float),
-                    FixedTimeObserver(sc.observer), ctrl, Actuator(sc.actuator), dist, s.integrator, record, events,
-                    damping=s.damping)
+                    FixedTimeObserver(sc.observer), ctrl, act, dist, s.integrator, record, events,
+                    damping=s.damping, sampling=sampling)
     system.scenario_name, system.controller_kind = sc.name, sc.controller.kind
     system.check_nominal_terms()
     return system

@@ -20,6 +20,7 @@ from ..model.disturbance import DisturbanceConfig
 from ..model.events import event_config
 from ..model.local.hfna import HFNAConfig
 from ..model.observer import ObserverConfig
+from ..model.sampling import SensorsConfig
 
 __all__ = ["ControllerBase", "GraphCfg", "InitialCfg", "ScenarioBase", "SimulationCfg", "UncertaintyCfg",
            "scenario_model"]
@@ -184,6 +185,8 @@ class ControllerBase(HFNAConfig):
     ``beta``, ``sign``, ``boundary_layer``), one sub-table per other kind (``pd``, ``ntsm``, ...)."""
 
     kind: str = "hfna"
+    period: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = None   # s: sampled-data control (§13)
+    delay: bool = False   # one period of computation delay (with a period)
 
     @field_validator("kind")
     @classmethod
@@ -248,6 +251,7 @@ class ScenarioBase(Config):
     disturbance: DisturbanceConfig = Field(default_factory=DisturbanceConfig)
     actuator: ActuatorConfig = Field(default_factory=ActuatorConfig)
     observer: ObserverConfig = Field(default_factory=ObserverConfig)
+    sensors: SensorsConfig = Field(default_factory=SensorsConfig)   # encoders of a sampled controller (§13)
     initial: InitialCfg = Field(default_factory=InitialCfg)
     events: list[event_config] = Field(default_factory=list)   # type: ignore[valid-type]
     uncertainty: UncertaintyCfg | None = None   # cftlab claims: the sample distribution (None: initial state only)
@@ -346,6 +350,28 @@ class ScenarioBase(Config):
                 return [("simulation", str(exc))]
         if not s.adaptive and s.record_every < s.dt * (1 - 1e-9):
             return [("simulation.record_every", f"= {s.record_every}: expected >= dt = {s.dt}")]
+        c = self.controller  # type: ignore[attr-defined]
+        for key, period in (("controller.period", c.period), ("observer.period", self.observer.period)):
+            if period is None:
+                continue
+            if s.adaptive:
+                return [(key, f"= {period:g}: a sampled layer needs a fixed-step integrator (its samples fall on "
+                         f"steps); simulation.integrator = {s.integrator!r} adapts its step")]
+            k = round(period / s.dt)
+            if k < 1 or abs(k * s.dt - period) > 1e-9 * period:
+                return [(key, f"= {period:g}: expected a whole multiple of simulation.dt = {s.dt:g} (the samples "
+                         "fall on steps)")]
+        sen = self.sensors
+        if c.period is None:
+            if c.delay:
+                return [("controller.delay", "= true: a computation delay needs a sampled controller "
+                         "(controller.period)")]
+            if sen.resolution is not None or sen.velocity != "exact":
+                return [("sensors", "encoders are read at the controller's samples: set controller.period (a "
+                         "continuous controller sees the exact state)")]
+        if isinstance(sen.resolution, list) and len(sen.resolution) not in (1, d):
+            return [("sensors.resolution", f"= {sen.resolution}: expected one value or d = {d} values (one per "
+                     "joint)")]
         if s.record_every > s.t_end * (1 + 1e-9):
             return [("simulation.record_every", f"= {s.record_every}: expected <= t_end = {s.t_end} (otherwise only "
                      "t = 0 is recorded)")]

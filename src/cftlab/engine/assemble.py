@@ -123,6 +123,8 @@ class StateLayout:
                                                                    ("xi", 2 * d, (3, d))]
         p = 5 * d
         for b in self.ctrl_blocks:
+            if b.record == "none":   # engine state that is not a result (a sampled controller's hold)
+                continue
             shp = b.shape if b.record == "full" else ()
             name = b.name if b.record == "full" else f"{b.name}_norm"
             self.rec_fields.append((name, p, shp))
@@ -230,7 +232,8 @@ class System:
 
     def __init__(self, topology: Any, leaders: Any, plant: Any, nominal: Any, offsets: Arr, observer: Any,
                  controller: Any, actuator: Any, disturbance: Any, integrator: str = "rk4",
-                 record: dict[str, str] | None = None, events: Any = None, damping: float | None = None) -> None:
+                 record: dict[str, str] | None = None, events: Any = None, damping: float | None = None,
+                 sampling: Any = None) -> None:
         N = topology.n
         self.scenario_name = self.controller_kind = ""   # set by the scenario that builds it (for the notice)
         self.events = events if events is not None and events.any else None
@@ -267,7 +270,18 @@ class System:
         self.tableau: Any = (LINEARLY_IMPLICIT[integrator] if self.implicit else
                              ADAPTIVE[integrator] if fixed is None else fixed)
         rec = {"Khat": "norm"} if record is None else record
-        self.layout = StateLayout(N, d, tuple(getattr(controller, "blocks", ())), rec)
+        from ..model.sampling import Sampling
+
+        self.sampling = sampling if sampling is not None else Sampling(dof=d)
+        if (self.sampling.controller or self.sampling.observer) and self.adaptive:
+            what = "controller.period" if self.sampling.controller else "observer.period"
+            raise ConfigError(f"{what}: a sampled layer needs a fixed-step integrator (its samples fall on steps); "
+                              f"simulation.integrator = {integrator!r} adapts its step")
+        own = tuple(getattr(controller, "blocks", ()))
+        self.nc_own = StateLayout(N, d, own).nc
+        held = self.sampling.blocks(d)
+        rec.update({name: "none" for name, _ in held})
+        self.layout = StateLayout(N, d, own + held, rec)
         L = topology.laplacian_sparse().tocsr()
         L.sort_indices()
         self.indptr = L.indptr.astype(np.int64)
@@ -312,16 +326,20 @@ class System:
         work = int(getattr(self.controller, "work_size", d))
         nlv = int(getattr(self.controller, "lane_values", 0)) if self.has_lanes else 0
         wants = self.check_nominal_terms()
-        rec = [(b.offset, b.size, pos, int(b.record != "full"))
-               for b, (_, pos, _) in zip(lay.ctrl_blocks, lay.rec_fields[3:], strict=True)]
+        rec = [(b.offset, b.size, pos, int(b.record != "full")) for b, (_, pos, _) in
+               zip([b for b in lay.ctrl_blocks if b.record != "none"], lay.rec_fields[3:], strict=True)]
+        smp = self.sampling
+        nc0 = self.nc_own
         ns: dict[str, Any] = {
-            "D": d, "NC": lay.nc, "NC1": max(lay.nc, 1), "NW1": max(work, 1), "LANES": LANES, "LD": LANES * d,
+            "D": d, "NC": lay.nc, "NW1": max(work, 1), "LANES": LANES, "LD": LANES * d,
             "LB": LOCAL_BLOCK, "D3": 3 * d, "NSB": d * (d + 2), "HAS_LANES": self.has_lanes, "NLV": nlv,
             "NLV1": max(nlv, 1), "NFT": nft, "NFN": nfn, "NFB": max(nft, nfn, 1),
             "SHARE_FEATURES": bool(nft and nfn and type(self.nominal) is type(self.plant) and not events),
             "TRUE_HAS_BIAS": self.plant.has_bias_law(), "NOM_HAS_BIAS": self.nominal.has_bias_law(),
             "NOM_GRAVITY": "g" in wants,
             "EVENTS": events, "PROJECTS": self.has_projection,
+            "CTRL_SAMPLED": smp.controller, "OBS_SAMPLED": smp.observer,
+            "NC0": nc0, "NC01": max(nc0, 1), "OHOLD": nc0, "OPEND": nc0 + 4 * d, "OQP": nc0 + 8 * d,
             "REC_TAB": np.array(rec, dtype=np.int64).reshape(-1, 4),
             "leaders_at": sequence(self.leaders.laws()),
             "dist_law": type(self.disturbance).laws["disturb"],
@@ -375,12 +393,14 @@ class System:
                 f"{kind} robots of {self.dof} joints, {self.tableau.name}"
                 f"{', events' if self.events is not None else ''}")
 
-    def _consts(self) -> tuple[Any, ...]:
+    def _consts(self, h: float | None = None) -> tuple[Any, ...]:
+        """The loop's trailing arguments: sizes, graph, parameters of every part, the events' tables and the
+        sampling parameters for steps of ``h`` (None: an evaluation)."""
         lay = self.layout
         return (lay.n_robots, lay.oq, lay.oqd, lay.oxi, lay.oc, self.indptr, self.indices, self.ldata, self.bpin,
                 self.cluster_of, self.offsets, len(self.leaders), self.leaders.params(), self.disturbance.params(),
                 self.observer.params(), self.controller.params(), self.actuator.params(), self.plant.params(),
-                self.nominal.params(), self._event_params())
+                self.nominal.params(), self._event_params(), self.sampling.params(h))
 
     def _event_params(self, lo: int = 0, hi: int | None = None) -> Any:
         """The events' tables of samples lo..hi-1; None without events (the loop's event code is pruned then, and
@@ -494,7 +514,7 @@ class System:
         hA = np.ascontiguousarray(h * tab.A)
         hB = np.ascontiguousarray(h * tab.b)
         fn = self._run_serial
-        consts = self._consts()
+        consts = self._consts(h)
         cc = np.ascontiguousarray(tab.c)
         if mode == "robots":
             self._run_robots(X, k0, k1, h, stride, final, hA, hB, cc, REC, RSIG, RLEAD, FAIL, consts)
@@ -513,7 +533,7 @@ class System:
             Sj = np.empty((nr, hi - lo, lay.n_robots, len(SIGNALS), lay.dof), dtype=np.float32)
             Lj = RLEAD if lo == 0 else np.zeros_like(RLEAD)
             fn(X[lo:hi], int(k0), int(k1), float(h), int(stride), bool(final), hA, hB, cc, Rj, Sj, Lj, FAIL[lo:hi],
-               (*consts[:-1], self._event_params(lo, hi)))
+               (*consts[:-2], self._event_params(lo, hi), consts[-1]))
             REC[:, lo:hi], RSIG[:, lo:hi] = Rj, Sj
 
         with ThreadPoolExecutor(T) as pool:
@@ -881,6 +901,8 @@ class System:
         if xi0 is not None and np.shape(xi0)[-3:] != (N, 3, d):
             raise ValueError(f"System.initial_state: xi0 must have shape (..., {N}, 3, {d}), got {np.shape(xi0)}")
         parts = {"q": q0, "qd": np.asarray(qd0, dtype=float)}
+        if self.sampling.controller:   # the last sampled positions: the first difference is zero
+            parts["q_sampled"] = self.sampling.quantise(q0)
         if xi0 is not None:
             parts["xi"] = np.asarray(xi0, dtype=float)
         shapes = {b.name: b.shape for b in self.layout.ctrl_blocks}

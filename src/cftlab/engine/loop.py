@@ -51,8 +51,7 @@ __all__ = ["ADAPTIVE_STATE"]
 # ------------------------------------------------------------------------------------------------ the configuration
 # (bound per configuration by cftlab.engine.compose; see cftlab.engine.assemble.System.namespace)
 D = 0            # joints per robot
-NC = 0           # controller state per robot
-NC1 = 1          # max(NC, 1): the size of its scratch
+NC = 0           # controller state per robot (its own and, sampled, the hold blocks)
 NW1 = 1          # the controller's work array
 NSIG = 14        # recorded signals per robot and joint (SIGNALS in cftlab.engine.assemble)
 LANES = 16       # robots per block of the controller's lane law
@@ -71,6 +70,13 @@ TRUE_HAS_BIAS = False    # the true model has a bias law (else coriolis and grav
 NOM_HAS_BIAS = False
 NOM_GRAVITY = False      # a nominal model with a bias law also gives g0 (the controller asks for it)
 EVENTS = False   # the scenario has events (docs/model.md §12)
+CTRL_SAMPLED = False   # the controller runs at the samples of controller.period (docs/model.md §13)
+OBS_SAMPLED = False    # the observer layer runs at the samples of observer.period
+NC0 = 0          # the controller's own state per robot (NC: with the hold blocks of a sampled controller) ...
+NC01 = 1         # ... max(NC0, 1)
+OHOLD = 0        # offsets in a robot's controller state: the held outputs (4, D) ...
+OPEND = 0        # ... the pending ones (a computation delay) ...
+OQP = 0          # ... the last sampled positions (D,)
 PROJECTS = False   # the controller projects its state after every step (ctrl_project)
 REC_TAB = np.zeros((0, 4), dtype=np.int64)   # per controller block: offset, size, position in the record, norm?
 
@@ -199,7 +205,7 @@ def obs_rows(b, lo, hi, ts, Y, DY, G, N, oxi, indptr, indices, ldata, bpin, cl, 
 
 @entry(nrt=False)
 def obs_steps(b, ka, kb, h, x, KS, YS, GS, DS, hA, hB, Cc, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl,
-              off, K, PL, PD, PO, PC, PA, PT, PN, PE):
+              off, K, PL, PD, PO, PC, PA, PT, PN, PE, PS):
     """The observer layer of steps ka..kb-1 of sample b, each through every stage and its update: the stage
     states of step kk into YS[kk - ka] (stage 0: a copy of x's), the leaders and disturbances of its stages into
     GS[kk - ka] and DS[kk - ka]; KS is its stage derivatives' work array. Returns a sum that is non-zero or NaN if
@@ -227,10 +233,22 @@ def obs_steps(b, ka, kb, h, x, KS, YS, GS, DS, hA, hB, Cc, N, oq, oqd, oxi, oc, 
             else:
                 leaders_at(PL, ts, G)
             dist_law(PD, ts, dist)
-            if st > 0:
-                combine_range(oxi, oxi + 3 * N * D, x, KS, YS[m_, st], st, hA)
-            obs_rows(b, 0, N, ts, YS[m_, st], KS[st], G, N, oxi, indptr, indices, ldata, bpin, cl, PO, PE)
-        bad += update_range(oxi, oxi + 3 * N * D, x, KS, hB)
+            if OBS_SAMPLED:   # the estimates hold still through the step's stages
+                if st > 0:
+                    for j in range(oxi, oxi + 3 * N * D):
+                        YS[m_, st, j] = x[j]
+            else:
+                if st > 0:
+                    combine_range(oxi, oxi + 3 * N * D, x, KS, YS[m_, st], st, hA)
+                obs_rows(b, 0, N, ts, YS[m_, st], KS[st], G, N, oxi, indptr, indices, ldata, bpin, cl, PO, PE)
+        if OBS_SAMPLED:
+            if kk % PS.ko == 0:   # a sample of the observer layer: one forward-Euler step of its period
+                obs_rows(b, 0, N, t0, YS[m_, 0], KS[0], GS[m_, 0], N, oxi, indptr, indices, ldata, bpin, cl, PO, PE)
+                for j in range(oxi, oxi + 3 * N * D):
+                    x[j] += PS.obs_period * KS[0, j]
+                    bad += x[j] * 0.0
+        else:
+            bad += update_range(oxi, oxi + 3 * N * D, x, KS, hB)
         if EVENTS:
             remember(PE, b, kk + 1, x, oxi, N * 3 * D)
     return bad
@@ -238,7 +256,7 @@ def obs_steps(b, ka, kb, h, x, KS, YS, GS, DS, hA, hB, Cc, N, oq, oqd, oxi, oc, 
 
 @entry(nrt=False)
 def obs_rhs_core(b, ts, Y, DY, G, dist, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K, PL, PD, PO,
-                 PC, PA, PT, PN, PE):
+                 PC, PA, PT, PN, PE, PS):
     """The observer layer's rows of dX/dt at (ts, Y) for sample b on preallocated work arrays."""
     leaders_at(PL, ts, G)
     dist_law(PD, ts, dist)
@@ -247,19 +265,44 @@ def obs_rhs_core(b, ts, Y, DY, G, dist, N, oq, oqd, oxi, oc, indptr, indices, ld
 
 @entry()
 def obs_rhs(ts, X, DX, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K, PL, PD, PO, PC, PA, PT, PN,
-            PE):
+            PE, PS):
     """The observer layer's rows (entries oxi..oc-1) of dX/dt at time ts for every sample: for the stability
     check's Arnoldi iteration on that block (it reads no robot state)."""
     G = np.zeros((K, 3, D))
     dist = np.zeros(D)
     for b in range(X.shape[0]):
         obs_rhs_core(b, ts, X[b], DX[b], G, dist, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K,
-                     PL, PD, PO, PC, PA, PT, PN, PE)
+                     PL, PD, PO, PC, PA, PT, PN, PE, PS)
 
 
 # ------------------------------------------------------------------------------------------------ the local layer
+@inline
+def measure_robot(b, i, iQ, YL, lq, lqd, lc, noisy, sample, PE, PS, qm, qdm):
+    """Robot i's measured q, qd into qm, qdm (docs/model.md §13): its state, with sensor-noise events the noisy
+    values; at a controller sample, q quantised to the encoders' resolution and, with ``sensors.velocity =
+    "difference"``, qd the backward difference of the quantised positions over the period."""
+    for k in range(D):
+        qm[k] = YL[lq + iQ * D + k]
+        qdm[k] = YL[lqd + iQ * D + k]
+    if EVENTS and noisy:
+        for k in range(D):
+            qm[k] = PE.qm[b, i, k]
+            qdm[k] = PE.qm[b, i, D + k]
+    if CTRL_SAMPLED:
+        if sample:
+            for k in range(D):
+                res = PS.res[k]
+                if res > 0.0:
+                    qm[k] = res * math.floor(qm[k] / res + 0.5)
+            if PS.diff:
+                qp = lc + iQ * NC + OQP
+                for k in range(D):
+                    qdm[k] = (qm[k] - YL[qp + k]) / PS.period
+
+
 @stage
-def local_stage(b, i0, nb, iq0, ts, YL, lq, lqd, lc, DL, Y, G, dist, wsig, SG, oxi, cl, off, PC, PA, PT, PN, PE):
+def local_stage(b, i0, nb, iq0, ts, YL, lq, lqd, lc, DL, Y, G, dist, wsig, SG, oxi, cl, off, PC, PA, PT, PN, PE, PS,
+                sample):
     """Robots i0..i0+nb-1 of sample b at one stage, time ts: their local layer and plant.
 
     A robot i's own state (q, qd, controller) is read from ``YL`` at offsets ``lq``, ``lqd``, ``lc`` as robot
@@ -267,11 +310,16 @@ def local_stage(b, i0, nb, iq0, ts, YL, lq, lqd, lc, DL, Y, G, dist, wsig, SG, o
     loop), its observer's estimates from the stage state ``Y``; its derivatives go to ``DL`` at the same offsets.
     Per block of LANES robots: e_hat of the block and the controller's lane law (when it has one), the true
     model's features; per robot the nominal model, the controller law; the actuator's lane law on the block's
-    torques; per robot the true model, the faults, qdd. With ``wsig`` the signals into ``SG[i]``."""
+    torques; per robot the true model, the faults, qdd. With ``wsig`` the signals into ``SG[i]``.
+
+    A sampled controller (CTRL_SAMPLED, docs/model.md §13) is evaluated only at its samples (``sample``: the
+    law on the sampled measurements, its state advanced by one forward-Euler step of the period in ``YL``, its
+    outputs into the hold block; no plant); between them the plant integrates under the held outputs and the
+    controller's state does not move."""
     q = stack_array(D, 0)
     qd = stack_array(D, 0)
-    qn = stack_array(D, 0)
-    qdn = stack_array(D, 0)
+    qm = stack_array(D, 0)
+    qdm = stack_array(D, 0)
     xh = stack_array(D, 0)
     vh = stack_array(D, 0)
     ah = stack_array(D, 0)
@@ -291,8 +339,8 @@ def local_stage(b, i0, nb, iq0, ts, YL, lq, lqd, lc, DL, Y, G, dist, wsig, SG, o
     C0 = stack_array(D, D)
     M = stack_array(D, D)
     C = stack_array(D, D)
-    cst = stack_array(NC1, 0)
-    dcs = stack_array(NC1, 0)
+    cst = stack_array(NC01, 0)
+    dcs = stack_array(NC01, 0)
     work = stack_array(NW1, 0)
     TB = stack_array(LD, 0)
     PSB = stack_array(LD, 0)
@@ -307,6 +355,11 @@ def local_stage(b, i0, nb, iq0, ts, YL, lq, lqd, lc, DL, Y, G, dist, wsig, SG, o
     iv = 0
     act = False
     noisy = False
+    held = False      # between the samples of a sampled controller: its outputs from the hold block
+    plant = True      # at a sample: the controller only
+    if CTRL_SAMPLED:
+        held = not sample
+        plant = not sample
     if EVENTS:
         iv = interval_at(PE, ts)
         act = PE.act_on[iv]
@@ -315,67 +368,74 @@ def local_stage(b, i0, nb, iq0, ts, YL, lq, lqd, lc, DL, Y, G, dist, wsig, SG, o
             measure(PE, b, iv, ts, YL, lq, lqd, i0, i0 + nb, iq0, D)
     for j0 in range(0, nb, LANES):
         nl = min(LANES, nb - j0)
-        if HAS_LANES:   # e_hat of the block (docs/model.md §5), then the controller's lane law
+        if HAS_LANES and not held:   # e_hat of the block (docs/model.md §5), then the controller's lane law
             for l_ in range(nl):
                 ii = i0 + j0 + l_
                 jq = ii - iq0
+                measure_robot(b, ii, jq, YL, lq, lqd, lc, noisy, sample, PE, PS, qm, qdm)
                 for k in range(D):
-                    qmk = YL[lq + jq * D + k]
-                    qdmk = YL[lqd + jq * D + k]
-                    if EVENTS and noisy:
-                        qmk = PE.qm[b, ii, k]
-                        qdmk = PE.qm[b, ii, D + k]
-                    EB[l_ * D + k] = qmk - off[ii, k] - Y[oxi + ii * 3 * D + k]
-                    EDB[l_ * D + k] = qdmk - Y[oxi + ii * 3 * D + D + k]
+                    EB[l_ * D + k] = qm[k] - off[ii, k] - Y[oxi + ii * 3 * D + k]
+                    EDB[l_ * D + k] = qdm[k] - Y[oxi + ii * 3 * D + D + k]
             ctrl_lanes(PC, EB, EDB, PB, nl * D)
-        if NFT > 0:
+        if NFT > 0 and plant:
             true_features(YL, lq + (i0 + j0 - iq0) * D, nl, FB)
         for l_ in range(nl):   # the local layer of robot i
             i = i0 + j0 + l_
             iQ = i - iq0
             ci = cl[i]
             bx = oxi + i * 3 * D
+            cb = lc + iQ * NC
             for k in range(D):
                 q[k] = YL[lq + iQ * D + k]
                 qd[k] = YL[lqd + iQ * D + k]
-            qm = q
-            qdm = qd
-            if EVENTS and noisy:   # the measured q, qd
-                for k in range(D):
-                    qn[k] = PE.qm[b, i, k]
-                    qdn[k] = PE.qm[b, i, D + k]
-                qm = qn
-                qdm = qdn
+            measure_robot(b, i, iQ, YL, lq, lqd, lc, noisy, sample, PE, PS, qm, qdm)
             for k in range(D):
                 xh[k] = Y[bx + k]
                 vh[k] = Y[bx + D + k]
                 ah[k] = Y[bx + 2 * D + k]
-                if HAS_LANES:
+                if HAS_LANES and not held:
                     e[k] = EB[l_ * D + k]
                     ed[k] = EDB[l_ * D + k]
                 else:
                     e[k] = qm[k] - off[i, k] - xh[k]
                     ed[k] = qdm[k] - vh[k]
-            if NFT > 0:
+            if NFT > 0 and plant:
                 for f_ in range(NFT):
                     ft[f_] = FB[f_, l_]
-            fnv = fn
-            if NFN > 0:
-                if SHARE_FEATURES:
-                    fnv = ft
+            if not held or wsig:
+                fnv = fn
+                if NFN > 0:
+                    if SHARE_FEATURES and plant:
+                        fnv = ft
+                    else:
+                        nom_features(qm, 0, 1, FBN)
+                        for f_ in range(NFN):
+                            fn[f_] = FBN[f_, 0]
+                nom_mass(PN, i, qm, M0, fnv)
+                nom_terms(PN, i, qm, qdm, hn, C0, gn, fnv)
+            if held:   # the outputs of the last sample; the controller's state holds still
+                hb = cb + OHOLD
+                for k in range(D):
+                    tau1[k] = YL[hb + k]
+                    tau2[k] = YL[hb + D + k]
+                    s[k] = YL[hb + 2 * D + k]
+                    nn[k] = YL[hb + 3 * D + k]
+                for j in range(NC):
+                    DL[cb + j] = 0.0
+            else:
+                for j in range(NC0):
+                    cst[j] = YL[cb + j]
+                # the named arguments of the law (cftlab.engine.contract; its lane values: no rows without a lane
+                # law)
+                ctrl_law(PC, i, ts, Measured(qm, qdm, e, ed), Estimates(xh, vh, ah), Nominal(M0, C0, gn, hn),
+                         Own(cst, dcs, work, PB[:NLV, l_ * D:l_ * D + D]), Output(tau1, tau2, s, nn))
+                if CTRL_SAMPLED:   # one forward-Euler step of the period; the outputs into the hold block
+                    hold_outputs(YL, cb, dcs, qm, tau1, tau2, s, nn, PS)
                 else:
-                    nom_features(qm, 0, 1, FBN)
-                    for f_ in range(NFN):
-                        fn[f_] = FBN[f_, 0]
-            nom_mass(PN, i, qm, M0, fnv)
-            nom_terms(PN, i, qm, qdm, hn, C0, gn, fnv)
-            for j in range(NC):
-                cst[j] = YL[lc + iQ * NC + j]
-            # the named arguments of the law (cftlab.engine.contract; its lane values: no rows without a lane law)
-            ctrl_law(PC, i, ts, Measured(qm, qdm, e, ed), Estimates(xh, vh, ah), Nominal(M0, C0, gn, hn),
-                     Own(cst, dcs, work, PB[:NLV, l_ * D:l_ * D + D]), Output(tau1, tau2, s, nn))
-            for j in range(NC):
-                DL[lc + iQ * NC + j] = dcs[j]
+                    for j in range(NC):
+                        DL[cb + j] = dcs[j]
+            if not plant:
+                continue
             for k in range(D):
                 TB[l_ * D + k] = tau1[k] + tau2[k]
             if wsig:
@@ -396,6 +456,8 @@ def local_stage(b, i0, nb, iq0, ts, YL, lq, lqd, lc, DL, Y, G, dist, wsig, SG, o
                     SG[i, 11, k] = xh[k] - G[ci, 0, k]
                     SG[i, 12, k] = vh[k] - G[ci, 1, k]
                     SG[i, 13, k] = ah[k] - G[ci, 2, k]
+        if not plant:
+            continue
         act_law(PA, TB, PSB, nl * D)
         for l_ in range(nl):   # the plant of robot i
             i = i0 + j0 + l_
@@ -428,35 +490,57 @@ def local_stage(b, i0, nb, iq0, ts, YL, lq, lqd, lc, DL, Y, G, dist, wsig, SG, o
 
 
 @inline
+def hold_outputs(YL, cb, dcs, qm, tau1, tau2, s, nn, PS):
+    """At a sample of a sampled controller (robot's controller state at ``YL[cb:]``): its state advanced by
+    period × its derivative, its outputs (tau1, tau2, s, net) into the hold block, through the pending block with
+    a computation delay (applied from the next sample on), and the quantised positions for the next difference."""
+    for j in range(NC0):
+        YL[cb + j] += PS.period * dcs[j]
+    hb = cb + OHOLD
+    if PS.delay:
+        pb = cb + OPEND
+        for j in range(4 * D):
+            YL[hb + j] = YL[pb + j]
+        hb = pb
+    for k in range(D):
+        YL[hb + k] = tau1[k]
+        YL[hb + D + k] = tau2[k]
+        YL[hb + 2 * D + k] = s[k]
+        YL[hb + 3 * D + k] = nn[k]
+    for k in range(D):
+        YL[cb + OQP + k] = qm[k]
+
+
+@inline
 def evaluate(b, lo, hi, ts, Y, DY, SG, wsig, G, dist, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off,
-             K, PL, PD, PO, PC, PA, PT, PN, PE):
+             PL, PD, PO, PC, PA, PT, PN, PE, PS):
     """Robots lo..hi-1 of one sample at (ts, Y) (the events' tables of sample b): the leaders into G, the
     disturbance into dist, DY, and the signals SG when wsig, on preallocated work arrays."""
     leaders_at(PL, ts, G)
     dist_law(PD, ts, dist)
     obs_rows(b, lo, hi, ts, Y, DY, G, N, oxi, indptr, indices, ldata, bpin, cl, PO, PE)
     local_stage(b, lo, hi - lo, np.int64(0), ts, Y, oq, oqd, oc, DY, Y, G, dist, wsig, SG, oxi, cl, off, PC, PA, PT,
-                PN, PE)
+                PN, PE, PS, np.bool_(False))
 
 
 @entry(nrt=False)
 def eval_robots(lo, hi, ts, Y, DY, SG, wsig, G, dist, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off,
-                K, PL, PD, PO, PC, PA, PT, PN, PE):
+                K, PL, PD, PO, PC, PA, PT, PN, PE, PS):
     """:func:`evaluate` of one sample (the events' tables of sample 0), called from Python."""
     evaluate(np.int64(0), lo, hi, ts, Y, DY, SG, wsig, G, dist, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin,
-             cl, off, K, PL, PD, PO, PC, PA, PT, PN, PE)
+             cl, off, PL, PD, PO, PC, PA, PT, PN, PE, PS)
 
 
 @entry()
 def rhs_eval(ts, X, DX, SIG, want, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K,
-             PL, PD, PO, PC, PA, PT, PN, PE):
+             PL, PD, PO, PC, PA, PT, PN, PE, PS):
     """dX/dt at time ts for every sample (and the signals when want; the events' tables of sample 0 serve as
     scratch: the rows of X are not the run's samples)."""
     G = np.zeros((K, 3, D))
     dist = np.zeros(D)
     for b in range(X.shape[0]):
         evaluate(np.int64(0), np.int64(0), N, ts, X[b], DX[b], SIG[b], want, G, dist, N, oq, oqd, oxi, oc, indptr,
-                 indices, ldata, bpin, cl, off, K, PL, PD, PO, PC, PA, PT, PN, PE)
+                 indices, ldata, bpin, cl, off, PL, PD, PO, PC, PA, PT, PN, PE, PS)
 
 
 # ------------------------------------------------------------------------------------------------ records
@@ -521,7 +605,7 @@ def project_range(lo, hi, x, oc, PC):
 # ------------------------------------------------------------------------------------------------ fixed steps
 @entry(nrt=False)
 def local_steps_core(b, lo, hi, ka, kb, h, stride, r0, keep, x, BK, YS, GS, DS, hA, hB, Cc, SG, REC, RSIG, N, oq, oqd,
-                     oxi, oc, indptr, indices, ldata, bpin, cl, off, K, PL, PD, PO, PC, PA, PT, PN, PE, KB):
+                     oxi, oc, indptr, indices, ldata, bpin, cl, off, K, PL, PD, PO, PC, PA, PT, PN, PE, PS, KB):
     """Robots lo..hi-1 of sample b through steps ka..kb-1 (after :func:`obs_steps` filled YS, GS, DS for those
     steps), LB at a time, each block through every step before the next, on the work array KB (S + 2, NLB).
 
@@ -557,13 +641,17 @@ def local_steps_core(b, lo, hi, ka, kb, h, stride, r0, keep, x, BK, YS, GS, DS, 
             ml_ = kl - ka
             want = (kl % stride) == 0
             r = kl // stride - r0
+            if CTRL_SAMPLED:
+                if kl % PS.kc == 0:   # a sample of the controller at t0: its outputs held until the next one
+                    local_stage(b, i0, nb, i0, t0, XB, lq, lqd, lc, KB[0], YS[ml_, 0], GS[ml_, 0], DS[ml_, 0],
+                                np.bool_(False), SG, oxi, cl, off, PC, PA, PT, PN, PE, PS, np.bool_(True))
             for st in range(S):
                 ts = t0 + Cc[st] * h
                 if st > 0:
                     combine_seg(XB, 0, KB, YB, 0, ml, st, hA)
                 YL = XB if st == 0 else YB
                 local_stage(b, i0, nb, i0, ts, YL, lq, lqd, lc, KB[st], YS[ml_, st], GS[ml_, st], DS[ml_, st],
-                            want and st == 0, SG, oxi, cl, off, PC, PA, PT, PN, PE)
+                            want and st == 0, SG, oxi, cl, off, PC, PA, PT, PN, PE, PS, np.bool_(False))
             if want:
                 if kb > ka + 1:
                     block_to_x(x, XB, i0, nb, lqd, lc, oq, oqd, oc)
@@ -594,7 +682,7 @@ def block_to_x(x, XB, i0, nb, lqd, lc, oq, oqd, oc):
 
 @entry(nrt=False)
 def run_serial_core(X, k0, k1, h, stride, final, hA, hB, Cc, REC, RSIG, RLEAD, FAIL, N, oq, oqd, oxi, oc,
-                    indptr, indices, ldata, bpin, cl, off, K, PL, PD, PO, PC, PA, PT, PN, PE, KS, YS, SG, GS, DS,
+                    indptr, indices, ldata, bpin, cl, off, K, PL, PD, PO, PC, PA, PT, PN, PE, PS, KS, YS, SG, GS, DS,
                     KB, BK, G, dist):
     """Advance every sample of X from step k0 to k1 (samples one after the other), layer by layer, in chunks of
     YS.shape[0] steps: the observer layer of the chunk's steps, each through every stage and its update
@@ -612,10 +700,10 @@ def run_serial_core(X, k0, k1, h, stride, final, hA, hB, Cc, REC, RSIG, RLEAD, F
         while ka < k1:
             kb = min(ka + m, k1)
             bad = obs_steps(b, ka, kb, h, x, KS, YS, GS, DS, hA, hB, Cc, N, oq, oqd, oxi, oc, indptr, indices,
-                            ldata, bpin, cl, off, K, PL, PD, PO, PC, PA, PT, PN, PE)
+                            ldata, bpin, cl, off, K, PL, PD, PO, PC, PA, PT, PN, PE, PS)
             bad += local_steps_core(b, np.int64(0), N, ka, kb, h, stride, r0, kb > ka + 1, x, BK, YS, GS, DS, hA,
                                     hB, Cc, SG, REC, RSIG, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl,
-                                    off, K, PL, PD, PO, PC, PA, PT, PN, PE, KB)
+                                    off, K, PL, PD, PO, PC, PA, PT, PN, PE, PS, KB)
             if bad != 0.0 or not math.isfinite(bad):
                 if kb > ka + 1:   # back to the chunk's start, then step by step
                     for j in range(oxi):
@@ -640,7 +728,7 @@ def run_serial_core(X, k0, k1, h, stride, final, hA, hB, Cc, REC, RSIG, RLEAD, F
         if final and k1 % stride == 0 and FAIL[b] < 0:
             r = k1 // stride - r0
             evaluate(b, np.int64(0), N, k1 * h, x, BK, SG, np.bool_(True), G, dist, N, oq, oqd, oxi, oc, indptr,
-                     indices, ldata, bpin, cl, off, K, PL, PD, PO, PC, PA, PT, PN, PE)
+                     indices, ldata, bpin, cl, off, PL, PD, PO, PC, PA, PT, PN, PE, PS)
             for i in range(N):
                 record_robot(r, b, i, x, x, SG, REC, RSIG, oq, oqd, oxi, oc)
             if b == 0:
@@ -655,17 +743,17 @@ ADAPTIVE_STATE = ("t", "h", "err_old", "accepted", "rejected", "h_min", "h_max",
 
 @inline
 def first_stage(b, t, x, KS, ST, SG, G, dist, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K, PL, PD,
-                PO, PC, PA, PT, PN, PE):
+                PO, PC, PA, PT, PN, PE, PS):
     """The first stage k_0 = f(t, x) of an adaptive step (at a call's start, and after a projection moved x)."""
     evaluate(np.int64(0), np.int64(0), N, t, x, KS[0], SG, np.bool_(False), G, dist, N, oq, oqd, oxi, oc, indptr,
-             indices, ldata, bpin, cl, off, K, PL, PD, PO, PC, PA, PT, PN, PE)
+             indices, ldata, bpin, cl, off, PL, PD, PO, PC, PA, PT, PN, PE, PS)
     ST[b, 11] += 1
 
 
 @entry(nrt=False)
 def run_adaptive_core(X, ST, RT, rbase, rlim, tstop, rtol, ATOL, hmax, hmin, TA, TE, TC, TP, kexp, istf, stab, REC,
                       RSIG, RLEAD, FAIL, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off, K,
-                      PL, PD, PO, PC, PA, PT, PN, PE, KS, Yb, Yn, Ys, DZ, W, SG, G, dist, hTA):
+                      PL, PD, PO, PC, PA, PT, PN, PE, PS, KS, Yb, Yn, Ys, DZ, W, SG, G, dist, hTA):
     """Advance every sample of X with an embedded pair under error control (docs/model.md, Integration).
 
     ST[b] carries the sample's integration state across calls (columns ADAPTIVE_STATE). Records RT[r] (dense
@@ -685,12 +773,12 @@ def run_adaptive_core(X, ST, RT, rbase, rlim, tstop, rtol, ATOL, hmax, hmin, TA,
         FAIL[b] = -1.0
         if r < rlim:
             first_stage(b, t, x, KS, ST, SG, G, dist, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off,
-                        K, PL, PD, PO, PC, PA, PT, PN, PE)
+                        K, PL, PD, PO, PC, PA, PT, PN, PE, PS)
             while r < rlim and r < nrt and RT[r] <= t:
                 # the record of point r (time RT[r]) from x: signals, then row r - rbase (written out: numba
                 # cannot inline a call of more than 30 arguments, which Python passes as *args)
                 evaluate(np.int64(0), np.int64(0), N, RT[r], x, DZ, SG, np.bool_(True), G, dist, N, oq, oqd, oxi, oc,
-                         indptr, indices, ldata, bpin, cl, off, K, PL, PD, PO, PC, PA, PT, PN, PE)
+                         indptr, indices, ldata, bpin, cl, off, PL, PD, PO, PC, PA, PT, PN, PE, PS)
                 record_rows(r - rbase, b, x, SG, G, REC, RSIG, RLEAD, N, oq, oqd, oxi, oc, K)
                 r += 1
         rejected = False
@@ -713,7 +801,7 @@ def run_adaptive_core(X, ST, RT, rbase, rlim, tstop, rtol, ATOL, hmax, hmin, TA,
                         Ys[j] = Yb[j]
                 ts = t + TC[st] * h if st < S else tn
                 evaluate(np.int64(0), np.int64(0), N, ts, Yb, KS[st], SG, np.bool_(False), G, dist, N, oq, oqd, oxi,
-                         oc, indptr, indices, ldata, bpin, cl, off, K, PL, PD, PO, PC, PA, PT, PN, PE)
+                         oc, indptr, indices, ldata, bpin, cl, off, PL, PD, PO, PC, PA, PT, PN, PE, PS)
             ST[b, 11] += S
             acc = 0.0
             for j in range(n):
@@ -761,7 +849,7 @@ def run_adaptive_core(X, ST, RT, rbase, rlim, tstop, rtol, ATOL, hmax, hmin, TA,
                 # the record of point r (time RT[r]) from Yn: signals, then row r - rbase (written out: numba
                 # cannot inline a call of more than 30 arguments, which Python passes as *args)
                 evaluate(np.int64(0), np.int64(0), N, RT[r], Yn, DZ, SG, np.bool_(True), G, dist, N, oq, oqd, oxi, oc,
-                         indptr, indices, ldata, bpin, cl, off, K, PL, PD, PO, PC, PA, PT, PN, PE)
+                         indptr, indices, ldata, bpin, cl, off, PL, PD, PO, PC, PA, PT, PN, PE, PS)
                 record_rows(r - rbase, b, Yn, SG, G, REC, RSIG, RLEAD, N, oq, oqd, oxi, oc, K)
                 r += 1
             if istf >= 0:   # stiffness detection (Hairer & Wanner's test on the last two stages)
@@ -794,7 +882,7 @@ def run_adaptive_core(X, ST, RT, rbase, rlim, tstop, rtol, ATOL, hmax, hmin, TA,
                         moved = True
             if moved:  # the projection changed x: the first stage of the next step is evaluated again
                 first_stage(b, t, x, KS, ST, SG, G, dist, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl,
-                            off, K, PL, PD, PO, PC, PA, PT, PN, PE)
+                            off, K, PL, PD, PO, PC, PA, PT, PN, PE, PS)
             ST[b, 3] += 1
             if h < ST[b, 5]:
                 ST[b, 5] = h

@@ -6,7 +6,8 @@ Per component,
     \psi(\tau)=\begin{cases} g_r(\tau)(\tau-\delta_h), & \tau\ge\delta_h\\ 0, & \delta_l<\tau<\delta_h\\
     g_l(\tau)(\tau-\delta_l), & \tau\le\delta_l\end{cases},\qquad g(\tau)=c_0+c_s\sin\tau+c_c\cos\tau,
 
-then clipped to ``[-saturation, saturation]`` when a saturation is given. The paper scenario is
+then clipped per joint to ``[-u_k, u_k]`` when a saturation is given: one limit for every joint, one per joint,
+or ``"effort_limits"``, the robot model's effort limits (a URDF's ``<limit effort>``). The paper scenario is
 :math:`\delta_h=0.5`, :math:`\delta_l=-0.5`, :math:`g_r=1-0.3\sin\tau`, :math:`g_l=0.8-0.2\cos\tau`; constant slopes
 give the classical linear deadzone, ``kind = "none"`` the ideal actuator.
 """
@@ -38,7 +39,8 @@ class ActuatorConfig(Config):
     delta_l: Finite = -0.5
     right: Slope = Field(default_factory=lambda: [1.0, -0.3, 0.0])
     left: Slope = Field(default_factory=lambda: [0.8, 0.0, -0.2])
-    saturation: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = None
+    saturation: (Annotated[float, Field(gt=0, allow_inf_nan=False)] | list[Annotated[float, Field(
+        gt=0, allow_inf_nan=False)]] | Literal["effort_limits"] | None) = None
 
     @model_validator(mode="after")
     def _rules(self) -> ActuatorConfig:
@@ -58,7 +60,8 @@ class ActuatorParams(NamedTuple):
     delta_l: float
     right: NDArray[np.float64]   # (c0, c_sin, c_cos)
     left: NDArray[np.float64]
-    limit: float          # inf: no saturation
+    saturates: bool
+    limit: NDArray[np.float64]   # (d,): each joint's saturation (inf: none)
 
 
 @law
@@ -76,8 +79,14 @@ def deadzone(P, tau, sc):
         c2 = P.right[2] if right else P.left[2]
         v = (c0 + c1 * sn + c2 * cs) * (tau - (P.delta_h if right else P.delta_l))
         out = v if (right or left) else 0.0 * tau   # 0 inside the deadzone; a NaN torque stays NaN (and is reported)
-    out = P.limit if out > P.limit else out
-    return -P.limit if out < -P.limit else out
+    return out
+
+
+@law
+def saturate(u, out):
+    """``out`` clipped to ``[-u, u]`` (a NaN stays NaN)."""
+    out = u if out > u else out
+    return -u if out < -u else out
 
 
 @law(inline=False, nrt=False)
@@ -95,6 +104,11 @@ def actuate(P, T, OUT, n):
         for j in range(n):
             if not in_lane_range(T, j, 1):
                 OUT[j] = deadzone(P, T[j], libm_sincos)
+    if P.saturates:   # robot-major torques: joint k of each robot
+        d = P.limit.shape[0]
+        for r in range(n // d):
+            for k in range(d):
+                OUT[r * d + k] = saturate(P.limit[k], OUT[r * d + k])
 
 
 class Actuator(Part):
@@ -103,11 +117,28 @@ class Actuator(Part):
     Config = ActuatorConfig
     laws: ClassVar[dict[str, Any]] = {"actuate": actuate}
 
-    def __init__(self, cfg: ActuatorConfig | None = None, **kw: Any) -> None:
+    def __init__(self, cfg: ActuatorConfig | None = None, *, dof: int = 1, effort: Any = None, robot: str = "",
+                 **kw: Any) -> None:
+        """``dof``: the joints; ``effort``: the robot model's effort limits (d,), for ``"effort_limits"``
+        (``robot``: its kind, for the error when it has none)."""
         self.cfg = cfg if cfg is not None else ActuatorConfig(**kw)
+        sat = self.cfg.saturation
+        if sat is None:
+            lim = np.full(dof, math.inf)
+        elif sat == "effort_limits":
+            lim = None if effort is None else np.asarray(effort, float)
+            if lim is None or lim.shape != (dof,) or not (np.isfinite(lim).all() and (lim > 0).all()):
+                raise RuleError("saturation", f'= "effort_limits": robots.model = {robot!r} gives no effort limit '
+                                "for every joint (a URDF's <limit effort=...>); give the limits as numbers")
+        else:
+            lim = np.broadcast_to(np.asarray(sat, float), (dof,)).copy() if np.ndim(sat) == 0 or \
+                len(sat) == dof else None   # type: ignore[arg-type]
+            if lim is None:
+                raise RuleError("saturation", f"= {sat}: expected one limit or d = {dof} limits (one per joint)")
+        self.limit = lim
 
     def params(self) -> ActuatorParams:
         c = self.cfg
-        lim = math.inf if c.saturation is None else float(c.saturation)
         return ActuatorParams(c.kind == "deadzone", float(c.delta_h), float(c.delta_l), np.array(c.right, float),
-                              np.array(c.left, float), lim)
+                              np.array(c.left, float), bool(np.isfinite(self.limit).any()),
+                              np.ascontiguousarray(self.limit, dtype=float))

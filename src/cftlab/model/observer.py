@@ -44,6 +44,7 @@ class ObserverConfig(Config):
     m2: PosFloat = 1
     n2: PosFloat = 2
     varsigma: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
+    period: PosFloat | None = None   # s: the layer runs at these samples (forward Euler; None: continuous, §13)
 
     @model_validator(mode="after")
     def _exponents(self) -> ObserverConfig:
