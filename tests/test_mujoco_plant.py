@@ -80,6 +80,18 @@ def test_panda_scenario_true_model_matches_cftlab():
     assert net.model.body_mass[b] == pytest.approx(1.1 * (0.735522 + 0.73 + 2 * 0.015), rel=1e-14)
 
 
+@pytest.mark.parametrize(("urdf", "joints", "locked"), [
+    ("example-robot-data:panda_description/urdf/panda_collision.urdf", JOINTS, LOCK),   # STL collision meshes
+    ("example-robot-data:ur_description/urdf/ur5_robot.urdf", None, {}),                # cftlab's default joints
+])
+def test_other_arms_match_cftlab(urdf, joints, locked):
+    net = MujocoNetwork(urdf, joints, n_robots=2, locked=locked, mass_scale=[1.0, 1.07], **RIGID)
+    arm = cft.robots.from_urdf(urdf, joints, locked=locked, n_robots=2, mass_scale=[1.0, 1.07])
+    assert net.joint_names == arm.joint_names and net.model.ngeom > 0
+    assert np.array_equal(net.effort_limits(), arm.tree.effort)
+    assert max(worst_terms(net, arm, 3, seed=10)) <= TOL
+
+
 def pinocchio_terms(scales: tuple[float, float, float], q, qd, finger: float):
     """M and h of Pinocchio's Panda with the fingers locked (buildReducedModel merges them into joint 7's inertia)
     and every joint's inertia scaled: Inertia(s_m m, s_c c, s_I I_c), its lever and I_c in the joint's frame."""
