@@ -307,7 +307,7 @@ def simulate_batch(scenario: Scenario | str, seeds: Sequence[int], *, dt: float 
     warm = threading.Thread(target=_warm_io, daemon=True)
     warm.start()
     c_start = compile_seconds()   # kernel compile time is reported apart from the simulation's
-    check_stab = _StabilityCheck(model, s) if (not s.adaptive and s.stability_check
+    check_stab = _StabilityCheck(model, s) if (not s.adaptive and s.stability_check and model.external is None
                                                and model.layout.size <= STABILITY_CHECK_MAX) else None
     t0 = _time.perf_counter()
     c0 = compile_seconds()
@@ -612,6 +612,8 @@ def _dataset(model, sc: Scenario, ts: np.ndarray, rec: np.ndarray, sig: np.ndarr
         "index_base": int(topo.index_base), "created": datetime.now(UTC).isoformat(timespec="seconds"),
         "wall_time_s": float(wall), "batch_size": int(batch),
         "initial_state": _initial_text(sc),
+        "plant": "cftlab" if model.external is None else model.external.describe(),
+        "sampling": model.sampling.describe(),
     }
     ev = model.events
     if ev is not None:   # the intervals of the events and what is active on each (docs/model.md §12)

@@ -173,6 +173,12 @@ def build_system(sc: Any, check_graph: bool = True) -> Any:
     system = System(topo, leaders, plant, nominal, np.asarray(sc.formation.offsets, float),
                     FixedTimeObserver(sc.observer), ctrl, act, dist, s.integrator, record, events,
                     damping=s.damping, sampling=sampling)
+    if getattr(sc.robots.true, "model", None) == "mujoco":   # the true plant is MuJoCo's (docs/howto/mujoco.md)
+        from ..plants.mujoco import MujocoPlant, require_mujoco
+
+        _part("", require_mujoco)   # the extra, named in one line
+        grav = sc.robots.true.gravity if sc.robots.true.gravity is not None else (0.0, 0.0, -sc.robots.g)
+        system.external = _part("robots.true", lambda: MujocoPlant(sc.robots.true, N, grav))
     system.scenario_name, system.controller_kind = sc.name, sc.controller.kind
     system.check_nominal_terms()
     return system

@@ -361,6 +361,24 @@ class ScenarioBase(Config):
             if k < 1 or abs(k * s.dt - period) > 1e-9 * period:
                 return [(key, f"= {period:g}: expected a whole multiple of simulation.dt = {s.dt:g} (the samples "
                          "fall on steps)")]
+        if getattr(self.robots.nominal, "model", None) is not None:  # type: ignore[attr-defined]
+            return [("robots.nominal.model", f"= {self.robots.nominal.model!r}: the controller's model is "  # type: ignore[attr-defined]
+                     "cftlab's own (only robots.true can be simulated by MuJoCo)")]
+        if getattr(self.robots.true, "model", None) == "mujoco":  # type: ignore[attr-defined]
+            if c.period is None:
+                return [("robots.true.model", "= 'mujoco' steps MuJoCo between the controller's samples: set "
+                         "controller.period (e.g. 0.001 for 1 kHz)")]
+            if self.events:
+                return [("events", "are not available with robots.true.model = 'mujoco' (their faults and noise act "
+                         "inside cftlab's plant)")]
+            ts = (self.robots.true.mujoco.timestep if self.robots.true.mujoco is not None  # type: ignore[attr-defined]
+                  else 1e-3)
+            k = round(s.dt / ts)
+            if k < 1 or abs(k * ts - s.dt) > 1e-9 * s.dt:
+                return [("robots.true.mujoco.timestep", f"= {ts:g}: expected a divisor of simulation.dt = {s.dt:g} "
+                         "(MuJoCo steps a whole number of times per step of the engine)")]
+        elif getattr(self.robots.true, "mujoco", None) is not None:  # type: ignore[attr-defined]
+            return [("robots.true.mujoco", "is given but robots.true.model is not 'mujoco'")]
         sen = self.sensors
         if c.period is None:
             if c.delay:

@@ -290,6 +290,8 @@ class System:
         if self.events is not None:   # the union pattern of every interval's Laplacian (docs/model.md §12)
             self.indptr, self.indices = self.events.indptr, self.events.indices
             self.ldata = np.ascontiguousarray(self.events.ldata[0])
+        self.external: Any = None   # an external true plant (cftlab.plants): set by the scenario that builds it
+        self._external_plants: dict[int, tuple[Any, Arr]] = {}   # sample -> (its plant, the torque it applies)
         self.bpin = np.ascontiguousarray(topology.pinning, dtype=float)
         self.cluster_of = np.ascontiguousarray(topology.cluster_of, dtype=np.int64)
 
@@ -516,6 +518,9 @@ class System:
         fn = self._run_serial
         consts = self._consts(h)
         cc = np.ascontiguousarray(tab.c)
+        if self.external is not None:
+            self._run_external(X, k0, k1, h, stride, final, hA, hB, cc, REC, RSIG, RLEAD, FAIL, consts)
+            return REC, RSIG, RLEAD, FAIL
         if mode == "robots":
             self._run_robots(X, k0, k1, h, stride, final, hA, hB, cc, REC, RSIG, RLEAD, FAIL, consts)
             return REC, RSIG, RLEAD, FAIL
@@ -887,6 +892,63 @@ class System:
                 off = k1 // stride - r0
                 self._run_serial(X, k1, k1, h, stride, True, hA, hB, cc, REC[off:], RSIG[off:], RLEAD[off:], FAIL,
                                  consts)
+
+    def _run_external(self, X: Arr, k0: int, k1: int, h: float, stride: int, final: bool, hA: Arr, hB: Arr,
+                      cc: Arr, REC: Any, RSIG: Any, RLEAD: Arr, FAIL: Any, consts: tuple[Any, ...]) -> None:
+        """Steps k0..k1 with an external true plant (``self.external``, e.g. MuJoCo: docs/howto/mujoco.md), one
+        sample after the other, in segments between the controller's samples and the records.
+
+        Per segment from step kk: at a sample, the controller's outputs and the torques the plant applies until
+        the next one (:func:`cftlab.engine.loop.external_inputs`); at a record step, the record (signals from the
+        held outputs; F and eps, which need the plant's acceleration in cftlab's model, are NaN); then the
+        observer layer through the segment's steps (:func:`cftlab.engine.loop.obs_steps`) and the plant through
+        the same time in one call; its q, qd go back into x. The plant of sample b lives across calls (its state
+        is the truth: x's q, qd are copies)."""
+        k = self.kernel
+        lay = self.layout
+        N, d, K, S = lay.n_robots, lay.dof, len(self.leaders), len(hB)
+        kc = consts[-1].kc
+        no = lay.oc
+        KS, YS = np.empty((S, no)), np.empty((kc, S, no))
+        GS, DS = np.zeros((kc, S, K, 3, d)), np.zeros((kc, S, d))
+        DZ, SG, G, dist = np.zeros(X.shape[1]), np.zeros((N, len(SIGNALS), d)), np.zeros((K, 3, d)), np.zeros(d)
+        PSI, TB, PSB = np.zeros((N, d)), np.zeros(N * d), np.zeros(N * d)
+        fe = [SIGNALS.index("F"), SIGNALS.index("eps")]
+        r0 = -(-k0 // stride)
+        sub = self.external.steps_per(h)
+
+        def record(r: int, b: int, t: float, x: Arr) -> None:
+            k.eval_robots(0, N, t, x, DZ, SG, True, G, dist, *consts)
+            SG[:, fe] = np.nan
+            k.record_one(r, b, x, SG, G, REC, RSIG, RLEAD, N, lay.oq, lay.oqd, lay.oxi, lay.oc, K)
+
+        for b in range(X.shape[0]):
+            x = X[b]
+            FAIL[b] = -1
+            if b not in self._external_plants or k0 == 0:
+                self._external_plants[b] = (self.external.make(), np.zeros((N, d)))
+                self._external_plants[b][0].set_state(x[lay.oq:lay.oqd].reshape(N, d),
+                                                      x[lay.oqd:lay.oxi].reshape(N, d), k0 * h)
+            plant, applied = self._external_plants[b]
+            kk = k0
+            while kk < k1:
+                t = kk * h
+                if kk % kc == 0:
+                    k.external_inputs(t, x, DZ, SG, G, dist, PSI, TB, PSB, *consts)
+                    applied[...] = PSI
+                if kk % stride == 0:
+                    record(kk // stride - r0, b, t, x)
+                nxt = min(k1, (kk // kc + 1) * kc, (kk // stride + 1) * stride)
+                bad = k.obs_steps(b, kk, nxt, h, x, KS, YS, GS, DS, hA, hB, cc, *consts)
+                plant.step(applied, sub * (nxt - kk))
+                x[lay.oq:lay.oqd] = plant.q.ravel()
+                x[lay.oqd:lay.oxi] = plant.qd.ravel()
+                if bad != 0.0 or not np.isfinite(x).all():
+                    FAIL[b] = nxt
+                    break
+                kk = nxt
+            if final and k1 % stride == 0 and FAIL[b] < 0:
+                record(k1 // stride - r0, b, k1 * h, x)
 
     # ------------------------------------------------------------------ initial state and errors
     def initial_state(self, q0: Arr, qd0: Arr, xi0: Arr | None = None, ctrl0: dict[str, Any] | None = None) -> Arr:

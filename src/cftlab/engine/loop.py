@@ -543,6 +543,26 @@ def rhs_eval(ts, X, DX, SIG, want, N, oq, oqd, oxi, oc, indptr, indices, ldata, 
                  indices, ldata, bpin, cl, off, PL, PD, PO, PC, PA, PT, PN, PE, PS)
 
 
+@entry(nrt=False)
+def external_inputs(t, x, DZ, SG, G, dist, PSI, TB, PSB, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off,
+                    K, PL, PD, PO, PC, PA, PT, PN, PE, PS):
+    """A sample of the sampled controller at t for every robot of one sample (state x, whose q, qd are an
+    external plant's, :mod:`cftlab.plants`): the outputs into the hold blocks, then what the plant applies until
+    the next sample into PSI (N, D): the actuator's psi of the held torque minus the disturbance at t."""
+    leaders_at(PL, t, G)
+    dist_law(PD, t, dist)
+    local_stage(np.int64(0), np.int64(0), N, np.int64(0), t, x, oq, oqd, oc, DZ, x, G, dist, np.bool_(False), SG, oxi,
+                cl, off, PC, PA, PT, PN, PE, PS, np.bool_(True))
+    for i in range(N):
+        hb = oc + i * NC + OHOLD
+        for k in range(D):
+            TB[i * D + k] = x[hb + k] + x[hb + D + k]
+    act_law(PA, TB, PSB, N * D)
+    for i in range(N):
+        for k in range(D):
+            PSI[i, k] = PSB[i * D + k] - dist[k]
+
+
 # ------------------------------------------------------------------------------------------------ records
 @inline
 def record_robot(r, b, i, Y, YX, SG, REC, RSIG, oq, oqd, oxi, oc):

@@ -30,14 +30,18 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from pydantic import Field
 
+from ..engine.part import Config
 from ..errors import RuleError
 
-__all__ = ["INTEGRATORS", "MUJOCO_EXTRA", "MujocoNetwork", "require_mujoco"]
+__all__ = ["INTEGRATORS", "MUJOCO_EXTRA", "MujocoConfig", "MujocoNetwork", "MujocoPlant", "require_mujoco"]
+
+NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 
 Arr = NDArray[np.float64]
 MUJOCO_EXTRA = "pip install 'cftlab[mujoco]'"
@@ -512,3 +516,61 @@ def _attach(net: Any, arm: Any, frame: Any, prefix: str) -> None:
     while body is not None:
         frame.attach_body(body, prefix, "")
         body = arm.worldbody.next_body(body)
+
+
+# ------------------------------------------------------------------------------------------------ as a scenario's plant
+class MujocoConfig(Config):
+    """``[robots.true.mujoco]``: the MuJoCo plant of ``robots.true.model = "mujoco"`` (docs/howto/mujoco.md).
+
+    ``mjcf``: an MJCF file of the arm instead of the table's URDF; ``timestep`` (s) and ``integrator`` (MuJoCo's
+    ``implicitfast``, ``RK4``, ``Euler``, ``implicit``); ``damping`` (N m s/rad), ``armature`` (kg m^2) and
+    ``frictionloss`` (N m): one value or one per joint (default: the file's); ``contacts``: each arm's
+    self-collision; ``joint_limits``: the joint ranges as MuJoCo limit constraints."""
+
+    mjcf: str | None = None
+    timestep: Annotated[float, Field(gt=0, allow_inf_nan=False)] = 1e-3
+    integrator: Literal["implicitfast", "RK4", "Euler", "implicit"] = "implicitfast"
+    damping: NonNeg | list[NonNeg] | None = None
+    armature: NonNeg | list[NonNeg] | None = None
+    frictionloss: NonNeg | list[NonNeg] | None = None
+    contacts: bool = True
+    joint_limits: bool = True
+
+
+class MujocoPlant:
+    """The external true plant of a scenario (:attr:`cftlab.engine.assemble.System.external`): makes one
+    :class:`MujocoNetwork` per sample from the ``robots.true`` table and says how many MuJoCo steps one step of
+    the engine is."""
+
+    kind = "mujoco"
+
+    def __init__(self, true: Any, n_robots: int, gravity: ArrayLike) -> None:
+        self.true, self.n, self.gravity = true, int(n_robots), np.asarray(gravity, float)
+        self.cfg: MujocoConfig = true.mujoco if true.mujoco is not None else MujocoConfig()
+        self.make()   # its rules now (a file MuJoCo cannot load is a one-line error before the run)
+
+    def make(self) -> MujocoNetwork:
+        """A network of N arms in its initial configuration."""
+        t, c = self.true, self.cfg
+        src = {"mjcf": c.mjcf} if c.mjcf is not None else {"urdf": t.urdf}
+        return MujocoNetwork(**src, joints=t.joints, n_robots=self.n, locked=t.locked, gravity=self.gravity,
+                             mass_scale=t.mass_scale if len(t.mass_scale) > 1 else t.mass_scale[0],
+                             com_scale=t.com_scale if len(t.com_scale) > 1 else t.com_scale[0],
+                             inertia_scale=t.inertia_scale if len(t.inertia_scale) > 1 else t.inertia_scale[0],
+                             damping=c.damping, armature=c.armature, frictionloss=c.frictionloss,
+                             timestep=c.timestep, integrator=c.integrator, contacts=c.contacts,
+                             joint_limits=c.joint_limits)
+
+    def steps_per(self, h: float) -> int:
+        """MuJoCo steps per engine step h (a one-line error unless h is a whole multiple of the timestep)."""
+        ts = self.cfg.timestep
+        k = round(h / ts)
+        if k < 1 or abs(k * ts - h) > 1e-9 * h:
+            raise RuleError("robots.true.mujoco.timestep", f"= {ts:g}: expected a divisor of simulation.dt = {h:g} "
+                            "(MuJoCo steps a whole number of times per step of the engine)")
+        return int(k)
+
+    def describe(self) -> str:
+        c = self.cfg
+        return (f"MuJoCo {c.integrator} at {c.timestep * 1e3:g} ms"
+                f"{', contacts' if c.contacts else ''}{', joint limits' if c.joint_limits else ''}")

@@ -41,7 +41,7 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Annotated, Any, ClassVar, NamedTuple
+from typing import Annotated, Any, ClassVar, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -49,6 +49,7 @@ from pydantic import Field, field_validator, model_validator
 
 from ...engine.part import Config, law
 from ...errors import RuleError
+from ...plants.mujoco import MujocoConfig
 from .base import Robot
 
 __all__ = ["UrdfArm", "UrdfConfig", "UrdfTree", "from_urdf", "parse_urdf", "resolve_path"]
@@ -88,7 +89,7 @@ class UrdfConfig(Config):
     the nominal model of the paper's Table 2.
     """
 
-    shared_keys: ClassVar[tuple[str, ...]] = ("urdf", "joints", "locked", "gravity")   # not per-robot lists
+    shared_keys: ClassVar[tuple[str, ...]] = ("urdf", "joints", "locked", "gravity", "model", "mujoco")   # not lists
 
     urdf: str
     joints: list[str] | None = None
@@ -98,6 +99,9 @@ class UrdfConfig(Config):
     mass_scale: Scale = Field(default_factory=lambda: [1.0])
     com_scale: Scale = Field(default_factory=lambda: [1.0])
     inertia_scale: Scale = Field(default_factory=lambda: [1.0])
+    # the true plant simulated by MuJoCo from the same file (robots.true only; None: cftlab's own equations)
+    model: Literal["mujoco"] | None = None
+    mujoco: MujocoConfig | None = None
 
     @field_validator("urdf")
     @classmethod
