@@ -68,6 +68,8 @@ nav:
   - How-to guides:
       - howto/index.md
       - URDF arms: howto/urdf.md
+      - MuJoCo as the true plant: howto/mujoco.md
+      - A digital controller: howto/sampled.md
       - The 3-D view in the browser: howto/viewer.md
       - Faults and events: howto/faults.md
       - Writing your own part: howto/extending.md
