@@ -360,11 +360,8 @@ class System:
             ns["ctrl_project"] = ctrl["project"]
         if self.has_lanes:
             ns["ctrl_lanes"] = ctrl["lanes"]
-        if events:
-            from ..model import events as ev_laws
-
-            for k in ("interval_at", "measure", "actuate_fault", "gather", "remember", "deliver"):
-                ns[k] = getattr(ev_laws, k)
+        if events:   # the events part's laws (cftlab.model.events.EventSet.laws)
+            ns.update(type(self.events).laws)
         return ns
 
     def check_nominal_terms(self) -> set[str]:

@@ -35,13 +35,13 @@ from __future__ import annotations
 
 import math
 from functools import cached_property
-from typing import Annotated, Any, Literal, NamedTuple
+from typing import Annotated, Any, ClassVar, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field, model_validator
 
-from ..engine.part import Config, law
+from ..engine.part import Config, Part, law
 from ..errors import RuleError
 
 __all__ = ["EVENT_KINDS", "EventSet", "check_events", "event_config"]
@@ -440,8 +440,13 @@ def deliver(E, b, kk, t0, x, oxi, indptr, indices, N):
                     E.held[b, q, col] = x[oxi + j * w3 + col]
 
 
-class EventSet:
-    """The per-interval conditions of a scenario's events (built once per scenario; see the module docstring)."""
+class EventSet(Part):
+    """The events part: the per-interval conditions of a scenario's events (built once per scenario; see the
+    module docstring), its tables (:meth:`params`, per sample) and the laws the loop calls where events act."""
+
+    Config = _Event
+    laws: ClassVar[dict[str, Any]] = {"interval_at": interval_at, "measure": measure, "actuate_fault": actuate_fault,
+                                      "gather": gather, "remember": remember, "deliver": deliver}
 
     def __init__(self, sc: Any, topology: Any, dof: int) -> None:
         from ..graph import Topology
