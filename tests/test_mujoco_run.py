@@ -36,7 +36,8 @@ def test_the_external_plant_loop_equals_the_engines_own_when_the_plants_agree():
     assert a.attrs["plant"].startswith("MuJoCo RK4") and b.attrs["plant"] == "cftlab"
     for k in ("q", "qd", "xhat", "tau", "s"):
         np.testing.assert_allclose(a[k].values, b[k].values, rtol=1e-6, atol=1e-6, err_msg=k)   # float32 records
-    assert np.isnan(a["F"].values).all() and np.isnan(a["eps"].values).all()   # need cftlab's plant
+    for k in ("F", "eps"):   # the lumped uncertainty from MuJoCo's acceleration (a difference of terms ~ 10 N m)
+        np.testing.assert_allclose(a[k].values, b[k].values, rtol=0, atol=1e-4, err_msg=k)
 
 
 def test_panda_mujoco_runs_and_tracks():

@@ -897,7 +897,7 @@ class System:
 
         Per segment from step kk: at a sample, the controller's outputs and the torques the plant applies until
         the next one (:func:`cftlab.engine.loop.external_inputs`); at a record step, the record (signals from the
-        held outputs; F and eps, which need the plant's acceleration in cftlab's model, are NaN); then the
+        held outputs; F = M0 q̈ + h0 - tau with the plant's own q̈, and eps = F - net); then the
         observer layer through the segment's steps (:func:`cftlab.engine.loop.obs_steps`) and the plant through
         the same time in one call; its q, qd go back into x. The plant of sample b lives across calls (its state
         is the truth: x's q, qd are copies)."""
@@ -910,13 +910,18 @@ class System:
         GS, DS = np.zeros((kc, S, K, 3, d)), np.zeros((kc, S, d))
         DZ, SG, G, dist = np.zeros(X.shape[1]), np.zeros((N, len(SIGNALS), d)), np.zeros((K, 3, d)), np.zeros(d)
         PSI, TB, PSB = np.zeros((N, d)), np.zeros(N * d), np.zeros(N * d)
-        fe = [SIGNALS.index("F"), SIGNALS.index("eps")]
+        jf, je, jt = SIGNALS.index("F"), SIGNALS.index("eps"), SIGNALS.index("tau")
         r0 = -(-k0 // stride)
         sub = self.external.steps_per(h)
 
-        def record(r: int, b: int, t: float, x: Arr) -> None:
+        def record(r: int, b: int, t: float, x: Arr, plant: Any, applied: Arr) -> None:
             k.eval_robots(0, N, t, x, DZ, SG, True, G, dist, *consts)
-            SG[:, fe] = np.nan
+            # the lumped uncertainty with the external plant's acceleration (the loop's used cftlab's plant)
+            q, qd = x[lay.oq:lay.oqd].reshape(N, d), x[lay.oqd:lay.oxi].reshape(N, d)
+            F = (np.einsum("nij,nj->ni", self.nominal.inertia(q), plant.acceleration(applied))
+                 + self.nominal.bias(q, qd) - SG[:, jt])
+            net = SG[:, jf] - SG[:, je]
+            SG[:, jf], SG[:, je] = F, F - net
             k.record_one(r, b, x, SG, G, REC, RSIG, RLEAD, N, lay.oq, lay.oqd, lay.oxi, lay.oc, K)
 
         for b in range(X.shape[0]):
@@ -934,7 +939,7 @@ class System:
                     k.external_inputs(t, x, DZ, SG, G, dist, PSI, TB, PSB, *consts)
                     applied[...] = PSI
                 if kk % stride == 0:
-                    record(kk // stride - r0, b, t, x)
+                    record(kk // stride - r0, b, t, x, plant, applied)
                 nxt = min(k1, (kk // kc + 1) * kc, (kk // stride + 1) * stride)
                 bad = k.obs_steps(b, kk, nxt, h, x, KS, YS, GS, DS, hA, hB, cc, *consts)
                 plant.step(applied, sub * (nxt - kk))
@@ -945,7 +950,7 @@ class System:
                     break
                 kk = nxt
             if final and k1 % stride == 0 and FAIL[b] < 0:
-                record(k1 // stride - r0, b, k1 * h, x)
+                record(k1 // stride - r0, b, k1 * h, x, plant, applied)
 
     # ------------------------------------------------------------------ initial state and errors
     def initial_state(self, q0: Arr, qd0: Arr, xi0: Arr | None = None, ctrl0: dict[str, Any] | None = None) -> Arr:

@@ -430,6 +430,13 @@ class MujocoNetwork:
         self.data.qfrc_applied[self.dof_index] = tau
         self._mj.mj_step(self.model, self.data, int(nstep))
 
+    def acceleration(self, tau: ArrayLike) -> Arr:
+        """q̈ (N, d) of the plant at its current state under the joint torques tau (N, d): MuJoCo's forward
+        dynamics (passive terms and constraints included; the state does not move)."""
+        self.data.qfrc_applied[self.dof_index] = np.asarray(tau, float)
+        self._mj.mj_forward(self.model, self.data)
+        return self.data.qacc[self.dof_index]
+
     @property
     def q(self) -> Arr:
         """Joint positions (N, d): a copy."""
