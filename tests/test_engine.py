@@ -240,13 +240,15 @@ def _variant(name: str, d: dict) -> None:
         c.update(m3=11, n3=5, m4=5, n4=7, sigma0=2.0, eta0=0.5, sigma4=1.5, eta4=0.7, alpha1=0.3, alpha2=0.5)
         d["observer"].update(m1=3, n1=2, m2=2, n2=3, sigma=[5.0, 6.0, 7.0], eta=[4.0, 3.0, 2.0])
     elif name == "ntsm-gains-sat":
-        c.update(kind="ntsm", sign="sat", beta=20.0, ntsm={"gamma": 2.0, "p": 7, "q": 5, "k": 3.0})
+        # the kind's table: its keys at the top level and in its sub-table [controller.ntsm]
+        d["controller"] = {"kind": "ntsm", "sign": "sat", "beta": 20.0,
+                           "ntsm": {"gamma": 2.0, "p": 7, "q": 5, "k": 3.0}}
     elif name == "lyapunov-late-adaptation":
         c.update(update_law="lyapunov", adapt_start=1.0, alpha1=50.0)
     elif name == "te-start-projection":
         c.update(adapt_start="Te", khat_max=0.2, varpi_max=1.0, alpha1=20.0, leakage=0.1)
     elif name == "pd-gains":
-        c.update(kind="pd-consensus", pd={"kp": 50.0, "kd": 7.0})
+        d["controller"] = {"kind": "pd-consensus", "pd": {"kp": 50.0, "kd": 7.0}}
     else:
         raise KeyError(name)
 

@@ -76,10 +76,9 @@ def test_user_controller_through_the_cli(tmp_path):
     from cftlab.cli import app
 
     path = tmp_path / "pid.toml"
-    text = cft.load_scenario("paper").to_toml()
-    assert "plugins = []" in text
-    path.write_text(text.replace("plugins = []", 'plugins = ["tests.test_extension"]')
-                    .replace('kind = "hfna"', 'kind = "test-pid"'))
+    text = cft.load_scenario("paper", ["controller.kind=test-pid"]).to_toml()   # HFNA in [controller.hfna]
+    assert '"tests.test_extension"' in text and "[controller.hfna]" in text
+    path.write_text(text)
     r = CliRunner().invoke(app, ["run", str(path), "--t-end", "0.5", "--out", str(tmp_path / "out"),
                                  "--no-progress"])
     assert r.exit_code == 0, r.output
@@ -129,9 +128,9 @@ def test_a_law_that_allocates_is_a_one_line_error(tmp_path):
     with pytest.raises(ConfigError, match=pattern):
         cft.simulate(sc, seed=0, progress=False)
     path = tmp_path / "alloc.toml"
-    text = cft.load_scenario("paper").to_toml()
-    path.write_text(text.replace("plugins = []", 'plugins = ["tests.test_extension"]')
-                    .replace('kind = "hfna"', 'kind = "test-allocating"'))
+    text = cft.load_scenario("paper", ["controller.kind=test-allocating"]).to_toml()   # HFNA in [controller.hfna]
+    assert '"tests.test_extension"' in text and "[controller.hfna]" in text
+    path.write_text(text)
     from .clitools import cli
 
     r = cli(["run", str(path), "--t-end", "0.01", "--out", str(tmp_path / "out"), "--no-progress"])

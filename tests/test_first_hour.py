@@ -61,8 +61,16 @@ cft.register_controller("{kind}", {cls}, table="{table}")
 
 
 def _paper_text(plugins: str, kind: str) -> str:
-    text = cft.load_scenario("paper").to_toml()
-    return text.replace("plugins = []", f"plugins = {plugins}").replace('kind = "hfna"', f'kind = "{kind}"')
+    """paper.toml with other plugins and controller kind: the top level of [controller] is the kind's own table,
+    so HFNA's gains move to their table [controller.hfna]."""
+    import tomli_w
+
+    data = cft.load_scenario("paper").to_dict()
+    data["plugins"] = tomllib.loads(f"p = {plugins}")["p"]
+    if kind != "hfna":
+        hfna = {k: v for k, v in data["controller"].items() if k != "kind"}
+        data["controller"] = {"kind": kind, "hfna": hfna}
+    return tomli_w.dumps(data)
 
 
 def _plugin(path, stem: str, kind: str) -> None:

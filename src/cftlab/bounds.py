@@ -131,6 +131,11 @@ def local_phases(scenario: Any) -> tuple[Phase, Phase]:
     :math:`\dot{\hat e}=-\sigma_0\hat e^{m_3/n_3}-\eta_0\hat e^{m_4/n_4}` (direct exponents).
     """
     c = scenario.controller
+    need = ("sigma0", "eta0", "sigma4", "eta4", "m3", "n3", "m4", "n4")
+    if not all(hasattr(c, k) for k in need):
+        raise ConfigError(f"controller.kind = {c.kind!r}: the local layer's settling-time bounds are those of the "
+                          "HFNA law, eq. (24)-(26) (kinds hfna, ft-no-compensation, smc-sign); this controller has no "
+                          f"{', '.join(k for k in need if not hasattr(c, k))}")
     p_r = (c.m3 + c.n3) / (2 * c.n3)
     q_r = (c.m4 + c.n4) / (2 * c.n4)
     reach = Phase("reaching", c.sigma4 * 2**p_r, c.eta4 * 2**q_r, p_r, q_r,

@@ -719,9 +719,9 @@ def check(scenario: ScenarioArg = "paper", set_: SetOpt = None,
     else:
         evs = "(large graph: not listed)"
     t.add_row("eig(L + B)", f"min Re = {rep.eig_min_real:.4g}; {{{evs}}}")
-    t.add_row("controller: m4 < n4 < 2 m4", f"ok ({c.m4} < {c.n4} < {2 * c.m4})")
-    t.add_row("controller: m3/n3 >= 1 + m4/n4 (docs/model.md §11.2)",
-              f"ok ({c.m3 / c.n3:.4g} >= {1 + c.m4 / c.n4:.4g})")
+    rows = getattr(model.controller, "check_rows", None)   # the controller's own rules, as it states them
+    for check, result in rows() if rows is not None else [(f"controller: {c.kind}", "ok (its table is valid)")]:
+        t.add_row(check, result)
     t.add_row("observer: m1/n1 > 1 > m2/n2", f"ok ({o.m1 / o.n1:g} > 1 > {o.m2 / o.n2:g})")
     bounds = model.leaders.acceleration_bounds(sc.simulation.t_end)
     shown = ", ".join(f"{b:.4g}" for b in bounds) if len(bounds) <= 10 else \
@@ -830,14 +830,19 @@ def bounds(scenario: ScenarioArg, set_: SetOpt = None) -> None:
     try:
         sc = _load(scenario, set_)
         obs = B.observer_phase(sc)
-        reach, slide = B.local_phases(sc)
-        times = B.paper_times(sc)
     except CftlabError as exc:
         _fail(str(exc))
+    try:
+        reach, slide = B.local_phases(sc)
+        times = B.paper_times(sc)
+    except CftlabError as exc:   # a controller without HFNA's law: the observer's bound only
+        local_note = str(exc)
+    else:
+        local_note = None
     t = Table(title=f"settling-time bounds of {sc.name}", header_style="bold")
     for col in ("phase", "sigma", "eta", "p", "q", "theta", "classical", "theta-variant", "exact (least)"):
         t.add_column(col, justify="right" if col != "phase" else "left")
-    for ph in (obs, reach, slide):
+    for ph in (obs,) if local_note else (obs, reach, slide):
         try:
             tv = f"{ph.bound('theta'):.4f}"
         except CftlabError:
@@ -846,6 +851,9 @@ def bounds(scenario: ScenarioArg, set_: SetOpt = None) -> None:
                   f"{ph.bound('classical'):.4f}", tv, f"{ph.bound('exact'):.4f}")
     con = _console()
     con.print(t)
+    if local_note:
+        con.print(f"T_e = {obs.bound('classical'):.4f} s (eq. (15)); no local-layer bound: {local_note}")
+        return
     t2 = Table(title="T_e, T_l, T_f = T_e + T_l (s)", header_style="bold")
     for col in ("convention", "T_e", "T_l", "T_f", "how"):
         t2.add_column(col)

@@ -65,6 +65,7 @@ def robustness_study(scenario: Any, controllers: Sequence[str] = ("hfna", "ft-no
         The values > 0 of each factor (0 is the event-free run): delay in ms, σ_q in rad, p.
     """
     from .config import load_scenario
+    from .config.schema import switch_controller
     from .errors import ConfigError
     from .registry import CONTROLLERS
     from .sweep import mean_of, run_sweep, write_study
@@ -88,7 +89,7 @@ def robustness_study(scenario: Any, controllers: Sequence[str] = ("hfna", "ft-no
     from .errors import ScenarioError
 
     def scenario_of(ctrl: str, factor: str | None, v: float) -> Any:
-        base = {**raw, "controller": {**raw["controller"], "kind": ctrl}}
+        base = {**raw, "controller": switch_controller(raw["controller"], ctrl)}
         if factor is None:
             return type(sc).from_dict(base, sc.source)
         kind, key, _, scale = FACTORS[factor]

@@ -29,6 +29,7 @@ import numpy as np
 __all__ = ["KINDS", "ReferenceLoop", "odd_power", "sig", "sign_fn", "two_link"]
 
 KINDS = ("hfna", "ft-no-compensation", "smc-sign", "pd-consensus", "ntsm")
+TABLES = {"hfna": "hfna", "ft-no-compensation": "hfna", "smc-sign": "hfna", "pd-consensus": "pd", "ntsm": "ntsm"}
 PHYSICAL = ("m1", "m2", "l1", "l2", "chi1", "chi2")
 
 
@@ -200,20 +201,28 @@ class ReferenceLoop:
         self.q_range, self.qd_range = ini.get("q", [-5.0, 5.0]), ini.get("qd", [-0.2, 0.2])
         self.blocks = {"q": (N, 2), "qd": (N, 2), "xi": (N, 3, 2), "Khat": (N, self.m, 2), "varpi": (N,)}
 
-    def _controller(self, c: dict[str, Any]) -> None:
-        self.kind = c.get("kind", "hfna")
+    def _controller(self, table: dict[str, Any]) -> None:
+        self.kind = table.get("kind", "hfna")
         if self.kind not in KINDS:
             raise ValueError(f"controller.kind = {self.kind!r}")
+        # the top-level keys are the chosen kind's table (or its sub-table [controller.<table>]); the other
+        # kinds' tables are sub-tables
+        tab = TABLES[self.kind]
+        own = {k: v for k, v in table.items() if k != "kind" and not (k in TABLES.values() and isinstance(v, dict))}
+        own.update(table.get(tab, {}))
+        c = own if tab == "hfna" else table.get("hfna", {})
+        pd = own if tab == "pd" else table.get("pd", {})
+        nt = own if tab == "ntsm" else table.get("ntsm", {})
         self.sigma0, self.eta0 = float(c.get("sigma0", 1.0)), float(c.get("eta0", 1.0))
         self.sigma4, self.eta4 = float(c.get("sigma4", 1.0)), float(c.get("eta4", 1.0))
         m3, n3, m4, n4 = (int(c.get(k, v)) for k, v in (("m3", 9), ("n3", 5), ("m4", 7), ("n4", 9)))
         self.m3, self.n3, self.m4, self.n4 = m3, n3, m4, n4
         self.a = Fraction(m3, n3) - Fraction(m4, n4)                  # exponent of D_i = eta0 + sigma0 e^a
-        beta = np.asarray(c.get("beta", 50.0), float)
+        beta = np.asarray((nt if self.kind == "ntsm" else c).get("beta", 50.0), float)
         self.beta = beta[:, None] if beta.ndim else beta
         self.alpha1, self.alpha2 = float(c.get("alpha1", 0.1)), float(c.get("alpha2", 1.01))
-        self.sign = "sign" if self.kind == "smc-sign" else c.get("sign", "tanh")
-        self.width = float(c.get("boundary_layer", 0.05))
+        self.sign = "sign" if self.kind == "smc-sign" else (nt if self.kind == "ntsm" else c).get("sign", "tanh")
+        self.width = float((nt if self.kind == "ntsm" else c).get("boundary_layer", 0.05))
         self.leakage = float(c.get("leakage", 0.0))
         self.update_law = c.get("update_law", "paper")
         start = c.get("adapt_start", 0.0)
@@ -225,7 +234,6 @@ class ReferenceLoop:
         self.khat_boundary_tol = float(c.get("khat_boundary_tol", 1e-9))   # on the bound from (1 - tol) khat_max^2
         self.varpi_max = c.get("varpi_max")
         self.compensation = self.kind in ("hfna", "smc-sign")
-        pd, nt = c.get("pd", {}), c.get("ntsm", {})
         self.kp, self.kd = float(pd.get("kp", 100.0)), float(pd.get("kd", 20.0))
         self.nt_gamma, self.nt_k = float(nt.get("gamma", 1.0)), float(nt.get("k", 5.0))
         self.nt_p, self.nt_q = int(nt.get("p", 9)), int(nt.get("q", 7))

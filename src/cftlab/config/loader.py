@@ -307,9 +307,14 @@ def load_scenario(name_or_path: str | Path, overrides: list[str] | dict[str, Any
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError("", f"{source}: not valid TOML ({exc})") from None
-    if overrides:
-        data = apply_overrides(data, overrides)
     base = None if source.startswith("packaged:") else Path(source).resolve().parent
+    if overrides:
+        keys = overrides if isinstance(overrides, dict) else [parse_override(o)[0] for o in overrides]
+        if any(".".join(k) == "controller.kind" if isinstance(k, list) else k == "controller.kind" for k in keys):
+            # a kind switch needs the kinds the file's plugins register
+            _import_plugins({**data, "plugins": list(data.get("plugins", []))}
+                            if isinstance(data.get("plugins", []), list) else data, allow_python, base)
+        data = apply_overrides(data, overrides)
     return from_dict(data, source=source, allow_python=allow_python, base_dir=base)
 
 
@@ -348,12 +353,43 @@ def parse_override(item: str) -> tuple[list[str], Any]:
     return key.split("."), value
 
 
+def _replaces_own_key(data: dict[str, Any], path: list[str]) -> None:
+    """The kind's own keys may be written at the top level of ``[controller]`` or in its sub-table; an override
+    of one form replaces the value given in the other (which would otherwise be given twice)."""
+    from .. import registry
+
+    c = data.get("controller")
+    if len(path) < 2 or path[0] != "controller" or not isinstance(c, dict):
+        return
+    spec = registry.CONTROLLERS.get(c.get("kind", "hfna"))
+    tab = spec.table if spec is not None and spec.config is not None else None
+    if not tab or tab in spec.config.model_fields:
+        return
+    sub = c.get(tab)
+    if len(path) >= 3 and path[1] == tab:
+        c.pop(path[2], None)
+    elif len(path) >= 2 and isinstance(sub, dict):
+        sub.pop(path[1], None)
+
+
 def apply_overrides(data: dict[str, Any], overrides: list[str] | dict[str, Any]) -> dict[str, Any]:
-    """Return a deep copy of ``data`` with each override set (key paths with dots, list indices as numbers)."""
+    """Return a deep copy of ``data`` with each override set (key paths with dots, list indices as numbers).
+
+    ``controller.kind`` is set first and switches the controller table to that kind without losing the old kind's
+    keys (:func:`cftlab.config.schema.switch_controller`); the other overrides then apply to the switched table."""
+    from .schema import switch_controller
+
     out = copy.deepcopy(data)
     items = ([parse_override(s) for s in overrides] if isinstance(overrides, list)
              else [(k.split("."), v) for k, v in overrides.items()])
+    kinds = [(p, v) for p, v in items if p == ["controller", "kind"]]
+    for _, value in kinds:
+        if isinstance(out.get("controller", {}), dict) and isinstance(value, str):
+            out["controller"] = switch_controller(out.get("controller", {}), value)
     for path, value in items:
+        if path == ["controller", "kind"] and isinstance(out.get("controller"), dict) and isinstance(value, str):
+            continue
+        _replaces_own_key(out, path)
         cur: Any = out
         for i, part in enumerate(path):
             last = i == len(path) - 1

@@ -7,9 +7,19 @@ from the registries and rebuilds it when a kind is registered.
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
-from pydantic import Field, PrivateAttr, ValidationError, ValidationInfo, create_model, field_validator, model_validator
+from pydantic import (
+    BeforeValidator,
+    Field,
+    PrivateAttr,
+    ValidationError,
+    ValidationInfo,
+    create_model,
+    field_validator,
+    model_serializer,
+    model_validator,
+)
 
 from .. import registry
 from ..engine.part import Config
@@ -18,11 +28,10 @@ from ..errors import RuleError
 from ..model.actuator import ActuatorConfig
 from ..model.disturbance import DisturbanceConfig
 from ..model.events import event_config
-from ..model.local.hfna import HFNAConfig
 from ..model.observer import ObserverConfig
 
 __all__ = ["ControllerBase", "GraphCfg", "InitialCfg", "ScenarioBase", "SimulationCfg", "UncertaintyCfg",
-           "scenario_model"]
+           "controller_model", "controller_table", "scenario_model", "switch_controller"]
 
 PosFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
@@ -179,21 +188,172 @@ class UncertaintyCfg(Config):
         return c - w, c + w
 
 
-class ControllerBase(HFNAConfig):
-    """The ``controller`` table: ``kind``, the HFNA gains at the top level (shared by the sliding-mode kinds:
-    ``beta``, ``sign``, ``boundary_layer``), one sub-table per other kind (``pd``, ``ntsm``, ...)."""
+class ControllerBase(Config):
+    """The ``controller`` table's generic fields, those every controller has (``kind``; fields such as a sampling
+    period belong here too). The selected kind's own keys sit beside them at the top level of the table and are
+    validated by the kind's ``Config`` (:func:`controller_table`); the table of another kind may be given as a
+    sub-table (``[controller.pd]``), validated by that kind's ``Config`` and used when the kind is switched to it.
+
+    A validated table is an instance of a model made per kind (:func:`controller_model`) whose fields are the
+    kind's ``Config`` fields, these generic fields and the other kinds' sub-tables; :meth:`kind_config` gives the
+    kind's own ``Config``."""
 
     kind: str = "hfna"
 
-    @field_validator("kind")
-    @classmethod
-    def _kind(cls, v: str) -> str:
-        if v not in registry.CONTROLLERS:
-            raise ValueError(f"= {v!r}: unknown controller (known: {', '.join(registry.CONTROLLERS)})")
-        return v
+    sub_tables: ClassVar[tuple[str, ...]] = ()   # the other kinds' tables (fields of a kind's model)
 
-    def hfna_config(self) -> HFNAConfig:
-        return HFNAConfig(**{k: getattr(self, k) for k in HFNAConfig.model_fields})
+    @model_serializer(mode="wrap")
+    def _dump(self, handler: Any, info: Any) -> dict[str, Any]:
+        """The kind's own keys in full; another kind's sub-table with the keys given only (none: left out), so
+        that a stored scenario says what was written, and a kind switch knows which keys were set."""
+        out = handler(self)
+        if not isinstance(out, dict):
+            return out
+        for tab in self.sub_tables:
+            if tab in out:
+                sub = getattr(self, tab).model_dump(mode=info.mode, exclude_unset=True, exclude_none=info.exclude_none)
+                if sub:
+                    out[tab] = sub
+                else:
+                    del out[tab]
+        return out
+
+    def kind_config(self) -> Config:
+        """The selected kind's own table, as its ``Config`` (the top-level keys other than the generic ones)."""
+        cfg = registry.CONTROLLERS[self.kind].config
+        return cfg.model_validate({k: getattr(self, k) for k in cfg.model_fields})
+
+    def __getattr__(self, name: str) -> Any:
+        # ``controller.<table>`` of the selected kind is its own table (config/build.py reads it so)
+        spec = registry.CONTROLLERS.get(self.__dict__.get("kind", ""))
+        if spec is not None and spec.config is not None and name == spec.table:
+            return self.kind_config()
+        if name in _ASKED_OF_EVERY_KIND:
+            return None
+        return super().__getattr__(name)  # type: ignore[misc]
+
+
+# keys that config/build.py reads of every controller table (HFNA's ``adapt_start = "Te"`` is resolved there); a
+# kind without them reads None. To go once build.py asks ``getattr(c, "adapt_start", None)``.
+_ASKED_OF_EVERY_KIND = frozenset({"adapt_start"})
+_MODELS: dict[tuple[int, str], type] = {}
+
+
+def controller_model(kind: str) -> type:
+    """The model of a ``controller`` table of ``kind``: the kind's ``Config`` fields, the generic fields of
+    :class:`ControllerBase` and one sub-table field per other registered table (its ``Config``, its defaults)."""
+    key = (registry.version(), kind)
+    if key in _MODELS:
+        return _MODELS[key]
+    spec = registry.CONTROLLERS[kind]
+    own = spec.config
+    bases: tuple[type, ...] = (ControllerBase, own) if own is not None else (ControllerBase,)
+    taken = set(ControllerBase.model_fields) | set(own.model_fields if own is not None else ())
+    subs: dict[str, Any] = {}
+    for other in registry.CONTROLLERS.values():
+        tab = other.table
+        if tab and other.config is not None and tab != spec.table and tab not in taken and tab not in subs:
+            subs[tab] = (other.config, Field(default_factory=other.config))
+    name = "Controller_" + "".join(ch if ch.isalnum() else "_" for ch in kind)
+    model = create_model(name, __base__=bases, **subs)
+    model.sub_tables = tuple(subs)
+    model.__doc__ = f"The controller table of kind {kind!r}."
+    _MODELS[key] = model
+    return model
+
+
+def _kind_keys(spec: Any) -> set[str]:
+    return set(spec.config.model_fields) if spec.config is not None else set()
+
+
+def controller_table(v: Any) -> Any:
+    """Validate a ``controller`` table: ``kind``, the generic fields, the kind's own keys (at the top level, or in
+    its sub-table ``[controller.<table>]``, not both) and other kinds' sub-tables. A top-level key that is not
+    the kind's is a one-line error naming the key and the kind."""
+    if isinstance(v, ControllerBase):
+        if type(v) is controller_model(v.kind):
+            return v
+        v = v.model_dump()
+    if not isinstance(v, dict):
+        raise RuleError("<table>", f"= {v!r}: expected a table")
+    kind = v.get("kind", ControllerBase.model_fields["kind"].default)
+    if not isinstance(kind, str) or kind not in registry.CONTROLLERS:
+        raise RuleError("kind", f"= {kind!r}: unknown controller (known: {', '.join(registry.CONTROLLERS)})")
+    spec = registry.CONTROLLERS[kind]
+    model = controller_model(kind)
+    data = dict(v)
+    moved: set[str] = set()
+    tab = spec.table
+    if tab and tab not in model.model_fields and isinstance(data.get(tab), dict):
+        sub = data.pop(tab)
+        for k, x in sub.items():
+            if k in data:
+                raise RuleError(f"{tab}.{k}", f"is given twice, as controller.{k} and controller.{tab}.{k}; "
+                                "give it once")
+            data[k] = x
+        moved = set(sub)
+    for k in data:
+        if k not in model.model_fields:
+            where = f"{tab}.{k}" if k in moved else k
+            keys = ", ".join(spec.config.model_fields) if spec.config is not None else "none"
+            owners = [s for s in registry.CONTROLLERS.values() if s.table and k in _kind_keys(s)]
+            hint = (f"; it is a key of {owners[0].kind!r}: put it in [controller.{owners[0].table}]" if owners else "")
+            raise RuleError(where, f"= {_short(data[k])}: unknown key (not one of the keys of controller.kind = "
+                            f"{kind!r}: {keys}){hint}")
+    if not moved:
+        return model.model_validate(data)
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:   # name the keys where they were written: controller.<table>.<key>
+        raise _relocated(exc, tab, moved) from None
+
+
+def _relocated(exc: ValidationError, tab: str, moved: set[str]) -> ValidationError:
+    """``exc`` with the keys that came from the kind's sub-table ``tab`` located in it."""
+    errs = []
+    for e in exc.errors(include_url=False):
+        loc = tuple(e["loc"])
+        err = e.get("ctx", {}).get("error") if isinstance(e.get("ctx"), dict) else None
+        if loc and str(loc[0]) in moved:
+            loc = (tab, *loc)
+        elif not loc and isinstance(err, RuleError) and err.key.split(".")[0] in moved:
+            e = {**e, "ctx": {**e["ctx"], "error": RuleError(f"{tab}.{err.key}", err.message)}}
+        errs.append({"type": e["type"], "loc": loc, "input": e.get("input"),
+                     **({"ctx": e["ctx"]} if "ctx" in e else {})})
+    return ValidationError.from_exception_data(exc.title, errs)  # type: ignore[arg-type]
+
+
+def switch_controller(table: dict[str, Any], kind: str) -> dict[str, Any]:
+    """The raw ``controller`` table ``table`` switched to ``kind`` (``--set controller.kind=...``,
+    ``with_overrides({"controller.kind": ...})``), losing nothing: the old kind's own keys move into its sub-table
+    ``[controller.<its table>]``; the new kind's keys come from its sub-table when given there, and otherwise from
+    the old kind's keys of the same name (``beta``, ``sign``, ``boundary_layer`` of HFNA for ``ntsm``). Kinds that
+    share a table (``hfna``, ``ft-no-compensation``, ``smc-sign``) keep it. An unknown kind is left to the
+    schema's error."""
+    old = table.get("kind", ControllerBase.model_fields["kind"].default)
+    a, b = registry.CONTROLLERS.get(old), registry.CONTROLLERS.get(kind)
+    if old == kind or a is None or b is None or a.config is None or (a.table is not None and a.table == b.table):
+        return {**table, "kind": kind}
+    generic = set(ControllerBase.model_fields)
+    tables = {s.table for s in registry.CONTROLLERS.values() if s.table}
+    mine = {k: x for k, x in table.items() if k not in generic and not (k in tables and isinstance(x, dict)
+                                                                         and k not in _kind_keys(a))}
+    out = {k: x for k, x in table.items() if k not in mine}
+    if a.table:
+        prev = out.get(a.table)
+        out[a.table] = {**(prev if isinstance(prev, dict) else {}), **mine}
+    given = out.get(b.table, {}) if b.table else {}
+    given = given if isinstance(given, dict) else {}
+    for k, x in mine.items():
+        if k in _kind_keys(b) and k not in given:
+            out[k] = x
+    out["kind"] = kind
+    return out
+
+
+def _short(v: Any) -> str:
+    s = repr(v)
+    return s if len(s) <= 60 else s[:57] + "..."
 
 
 class RobotsBase(Config):
@@ -365,11 +525,6 @@ def scenario_model() -> type:
     v = registry.version()
     if v in _CACHE:
         return _CACHE[v]
-    subs: dict[str, Any] = {}
-    for spec in registry.CONTROLLERS.values():
-        if spec.table and spec.config is not None:
-            subs[spec.table] = (spec.config, Field(default_factory=spec.config))
-    controller = create_model("ControllerCfg", __base__=ControllerBase, **subs)
     leader_types = tuple(cls.Config for cls in registry.LEADERS.values())
     union: Any = leader_types[0]
     for t in leader_types[1:]:
@@ -378,7 +533,8 @@ def scenario_model() -> type:
     model = create_model("Scenario", __base__=ScenarioBase,
                          leaders=(Annotated[list[leader], Field(min_length=1)], ...),  # type: ignore[valid-type]
                          robots=(RobotsBase, ...),
-                         controller=(controller, Field(default_factory=controller)))
+                         controller=(Annotated[Any, BeforeValidator(controller_table)],
+                                     Field(default_factory=lambda: controller_table({}))))
     model.__doc__ = "A complete, validated scenario (see scenarios/paper.toml for every key)."
     _CACHE[v] = model
     return model

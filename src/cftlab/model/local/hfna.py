@@ -278,6 +278,13 @@ class HFNAController(Part):
     def n_neurons(self) -> int:
         return self.rbf.n_neurons
 
+    def check_rows(self) -> list[tuple[str, str]]:
+        """The rules of eq. (6) that ``cftlab check`` lists, with their values (checked by :class:`HFNAConfig`)."""
+        c = self.cfg
+        return [("controller: m4 < n4 < 2 m4", f"ok ({c.m4} < {c.n4} < {2 * c.m4})"),
+                ("controller: m3/n3 >= 1 + m4/n4 (docs/model.md §11.2)",
+                 f"ok ({c.m3 / c.n3:.4g} >= {1 + c.m4 / c.n4:.4g})")]
+
     @property
     def work_size(self) -> int:
         return 3 * self.dof + self.rbf.n_neurons + self.dof * self.dof
@@ -296,14 +303,15 @@ class HFNAController(Part):
 
 
 def register(registry: Any) -> None:
-    """The paper's controller and its two variants (``ft-no-compensation``, ``smc-sign``)."""
+    """The paper's controller and its two variants (``ft-no-compensation``, ``smc-sign``): one table of gains,
+    :class:`HFNAConfig` (the top level of ``[controller]`` when one of them is chosen, ``[controller.hfna]``
+    otherwise)."""
     def kind(compensation: bool, sign: str | None) -> Any:
-        def build(common: Any, sub: Any, n_robots: int, dof: int) -> HFNAController:
-            return HFNAController(common.hfna_config(), n_robots=n_robots, dof=dof, compensation=compensation,
-                                  sign=sign)
+        def build(common: Any, sub: HFNAConfig, n_robots: int, dof: int) -> HFNAController:
+            return HFNAController(sub, n_robots=n_robots, dof=dof, compensation=compensation, sign=sign)
         return build
 
     for name, b, doc in (("hfna", kind(True, None), "the paper's HFNA local layer, eq. (6)"),
                          ("ft-no-compensation", kind(False, None), "HFNA without the neural/adaptive part"),
                          ("smc-sign", kind(True, "sign"), "HFNA with the exact sign")):
-        registry.CONTROLLERS[name] = registry.ControllerSpec(name, b, None, None, doc)
+        registry.CONTROLLERS[name] = registry.ControllerSpec(name, b, "hfna", HFNAConfig, doc, __name__)

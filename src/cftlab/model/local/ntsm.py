@@ -4,13 +4,15 @@ Feng, Yu & Man, "Non-singular terminal sliding mode control of rigid manipulator
 2159-2167: :math:`s=\hat e+\gamma^{-1}\mathrm{sig}(\dot{\hat e})^{p/q}` (``1 < p/q < 2``, finite time, no
 fixed-time bound) and
 :math:`\tau=C_0\dot q+g_0+M_0(\hat a-\gamma\tfrac{q}{p}\mathrm{sig}(\dot{\hat e})^{2-p/q})-(k+\beta)\,\mathrm{sgn}(s)`.
-For odd p, q both powers are sign-preserving. ``beta``, ``sign`` and ``boundary_layer`` are the controller
-table's (shared with HFNA); ``gamma``, ``p``, ``q``, ``k`` sit in ``controller.ntsm``.
+For odd p, q both powers are sign-preserving. Its table (the top level of ``[controller]`` when chosen,
+``[controller.ntsm]`` otherwise) holds ``gamma``, ``p``, ``q``, ``k`` and the reaching law's ``beta``, ``sign`` and
+``boundary_layer``; switching a scenario from HFNA to ``ntsm`` carries HFNA's values of these three over
+(:func:`cftlab.config.schema.switch_controller`).
 """
 
 from __future__ import annotations
 
-from typing import Annotated, Any, ClassVar, NamedTuple
+from typing import Annotated, Any, ClassVar, Literal, NamedTuple
 
 from pydantic import Field, field_validator, model_validator
 
@@ -21,14 +23,19 @@ from ..powers import MODES, sigp, smooth
 
 __all__ = ["NTSMConfig", "NTSMController"]
 
+NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+
 
 class NTSMConfig(Config):
-    """Surface and reaching gains (table ``controller.ntsm``)."""
+    """Surface and reaching gains (table ``ntsm``): the reaching gain is ``k + beta``."""
 
     gamma: Annotated[float, Field(gt=0, allow_inf_nan=False)] = 1.0
     p: Annotated[int, Field(gt=0)] = 9
     q: Annotated[int, Field(gt=0)] = 7
     k: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 5.0
+    beta: NonNeg | list[NonNeg] = 50.0   # one value (a list is refused when built, naming the key)
+    sign: Literal["tanh", "sat", "sign"] = "tanh"
+    boundary_layer: Annotated[float, Field(gt=0, allow_inf_nan=False)] = 0.05
 
     @field_validator("p", "q")
     @classmethod
@@ -75,13 +82,12 @@ class NTSMController(Part):
     Config = NTSMConfig
     laws: ClassVar[dict[str, Any]] = {"control": control}
 
-    def __init__(self, cfg: NTSMConfig | None = None, *, n_robots: int, dof: int, beta: float = 50.0,
-                 sign: str = "tanh", boundary_layer: float = 0.05, **kw: Any) -> None:
-        self.cfg = cfg if cfg is not None else NTSMConfig(**kw)
+    def __init__(self, cfg: NTSMConfig | None = None, *, n_robots: int, dof: int, **kw: Any) -> None:
+        self.cfg = c = cfg if cfg is not None else NTSMConfig(**kw)
         self.n_robots, self.dof = n_robots, dof
-        if isinstance(beta, list):
+        if isinstance(c.beta, list):
             raise RuleError("beta", "the ntsm baseline takes one beta for all robots")
-        self.beta, self.sign, self.boundary_layer = float(beta), sign, float(boundary_layer)
+        self.beta, self.sign, self.boundary_layer = float(c.beta), c.sign, float(c.boundary_layer)
         self.work_size = dof
 
     def params(self) -> NTSMParams:
@@ -91,8 +97,4 @@ class NTSMController(Part):
 
 
 def register(registry: Any) -> None:
-    def build(common: Any, sub: NTSMConfig, n_robots: int, dof: int) -> NTSMController:
-        return NTSMController(sub, n_robots=n_robots, dof=dof, beta=common.beta, sign=common.sign,
-                              boundary_layer=common.boundary_layer)
-
-    registry.register_controller("ntsm", NTSMController, table="ntsm", build=build, doc="Feng, Yu & Man (2002) NTSM")
+    registry.register_controller("ntsm", NTSMController, table="ntsm", doc="Feng, Yu & Man (2002) NTSM")
