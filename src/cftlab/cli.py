@@ -67,12 +67,13 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-def _summary_table(summary: dict[str, Any], title: str):
+def _summary_table(summary: dict[str, Any], title: str, controller: str | None = None):
     from rich.table import Table
 
     u = summary.get("joint_unit", "rad")   # rad, m (prismatic joints) or "rad, m"
     force = {"rad": "N·m", "m": "N"}.get(u, "N·m, N")
     rows = [
+        ("controller", "controller_kind", ""),
         ("observer settled (max|x~|,|v~|,|a~| < tol)", "observer_time", "s"),
         ("  position estimate |x~| < tol", "observer_time_x", "s"),
         ("  velocity estimate |v~| < tol", "observer_time_v", "s"),
@@ -98,6 +99,8 @@ def _summary_table(summary: dict[str, Any], title: str):
         ("convergence check", "convergence_passed", ""),
     ]
     summary = dict(summary)
+    if controller:
+        summary["controller_kind"] = controller
     if "steps_accepted" in summary:
         summary["steps"] = f"{summary['steps_accepted']} / {summary['steps_rejected']}"
         summary["step_range"] = f"{summary['step_min']:.3g} / {summary['step_max']:.3g}"
@@ -439,7 +442,7 @@ def run(scenario: ScenarioArg = "paper",
     sim = sc.simulation
     how = f"rtol = {sim.rtol:g}" if sim.adaptive else f"dt = {sim.dt:g} s"
     con.print(_summary_table(summ, f"cftlab run {sc.name} (seed {sim.seed}, {sim.integrator}, {how}, "
-                                   f"t_end = {sim.t_end:g} s)"))
+                                   f"t_end = {sim.t_end:g} s)", res.attrs.get("controller")))
     con.print(f"wrote {out_dir / 'result.nc'} and {out_dir / 'summary.json'} "
               f"(total {time.perf_counter() - t_start:.1f} s)")
     try:
@@ -804,7 +807,7 @@ def summary(result: Annotated[Path, typer.Argument(help="A result.nc written by 
     if status != "complete":
         con.print(f"[bold red]status: {status}[/] — the run stopped at t = {last:g} s "
                   f"of {end:g} s; the metrics below describe that part only")
-    con.print(_summary_table(summ, f"{result} (status {status})"))
+    con.print(_summary_table(summ, f"{result} (status {status})", res.attrs.get("controller")))
     if status != "complete":
         raise typer.Exit(4)
 
@@ -948,7 +951,8 @@ def rerun(sweep_dir: Annotated[Path, typer.Argument(help="A sweep output directo
         _write_outputs(out, {"result.nc": lambda p: write_netcdf(res.ds, p),
                              "summary.json": lambda p: p.write_text(json.dumps(summ, indent=2) + "\n")},
                        manifest=True)
-    _console().print(_summary_table(summ, f"sample {sample} of {sweep_dir} (seed {res.seed})"))
+    _console().print(_summary_table(summ, f"sample {sample} of {sweep_dir} (seed {res.seed})",
+                                                   res.attrs.get("controller")))
 
 
 study_app = typer.Typer(help="Studies that test the paper's claims by simulation.", no_args_is_help=True)

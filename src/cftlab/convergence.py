@@ -98,6 +98,8 @@ def convergence(scenario: Any, seed: int | None = None, factor: float | None = N
     ok = True
     reasons: list[str] = []
     for m in METRICS:
+        if m not in sa and m not in sb:   # a metric of another controller (final_varpi_max: HFNA's varpi_hat)
+            continue
         va, vb = sa.get(m), sb.get(m)
         if va is None and vb is None:
             rows.append({"metric": m, "base": None, "refined": None, "abs_change": 0.0, "rel_change": 0.0,

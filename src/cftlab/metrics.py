@@ -73,10 +73,11 @@ def summary(ds: xr.Dataset, observer_tol: float = 1e-2, band: float = 0.1, fine_
         "peak_abs_tau": float(tau.max()),
         "peak_abs_tau_after": float(tau[late].max()) if late.any() else None,
         "after": after,
-        "final_varpi_max": float(ds["varpi"].isel(time=-1).max()) if "varpi" in ds else 0.0,
         # settled: every |e_i| inside the band from some time on until the end of the run
         "settled": tracking_time(ds, band) is not None,
     }
+    if "varpi" in ds:   # a controller with an adaptive bound (HFNA's varpi_hat)
+        out["final_varpi_max"] = float(ds["varpi"].isel(time=-1).max())
     out = {k: _clean(v) for k, v in out.items()}
     if "event_t0" in ds.attrs:
         import json
@@ -178,7 +179,7 @@ def learning_metrics(ds: xr.Dataset, after: float = 5.0, window: float = 5.0) ->
     * ``peak_torque``: max :math:`|\tau|` over the whole run (transient included; on the recorded samples);
     * ``rms_F_after``, ``rms_eps_after``: RMS of the lumped uncertainty :math:`F_i` and of the network's
       residual :math:`\varepsilon_i=F_i-\hat K_i^{\mathsf T}\varphi_i` over :math:`t\ge` ``after``, and
-      ``eps_ratio`` = their ratio (1 without compensation);
+      ``eps_ratio`` = their ratio (1 without compensation, and for a controller that records no ``eps``);
     * ``varpi_growth``: the largest relative growth over the robots of :math:`\hat\varpi_i` over the last
       ``window`` seconds, :math:`\max_i(\hat\varpi_i(T)-\hat\varpi_i(T-w))/\hat\varpi_i(T-w)`
       (None when :math:`\hat\varpi\equiv0`), and ``varpi_final_max``, ``khat_final_max`` (max over robots of
@@ -188,7 +189,7 @@ def learning_metrics(ds: xr.Dataset, after: float = 5.0, window: float = 5.0) ->
     t = ds["time"].values
     late = t >= after
     F = ds["F"].values[late]
-    eps = ds["eps"].values[late]
+    eps = ds["eps"].values[late] if "eps" in ds else F   # no learned part: eps = F
     rms_f = float(np.sqrt(np.mean(F**2))) if late.any() else math.nan
     rms_eps = float(np.sqrt(np.mean(eps**2))) if late.any() else math.nan
     growth = vfin = None

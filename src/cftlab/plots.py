@@ -405,7 +405,12 @@ def fig9(res):
 
 
 def fig10(res):
-    """Fig. 10: NN approximation error ε_i = F_i − K̂_iᵀφ_i (one panel per joint)."""
+    """Fig. 10: NN approximation error ε_i = F_i − K̂_iᵀφ_i (one panel per joint). A controller that records no
+    ``eps`` (no learned part) gets the lumped uncertainty F_i itself, titled so."""
+    if "eps" not in res.ds:
+        return _per_axis_figure(res, "F", "$F_{{i,{a}}}$ ({f})",
+                                f"Fig. 10: lumped uncertainty F_i (controller {_controller_kind(res.ds)} has no "
+                                "learned part, so no ε_i)")
     return _per_axis_figure(res, "eps", "$\\varepsilon_{{i,{a}}}$ ({f})",
                             "Fig. 10: RBF approximation error of the lumped uncertainty")
 

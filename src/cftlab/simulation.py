@@ -24,6 +24,7 @@ from .engine.tableau import RKC_DAMPING
 from .engine.tableau import n_steps as _n_steps
 from .errors import ConfigError, RuleError, ScenarioError
 from .graph import GRAPH_CONVENTION
+from .model.signals import GENERIC, recorded_signals, state_descriptions, unit_of
 from .results import FORMAT, Result
 
 __all__ = ["n_steps", "record_times", "simulate", "simulate_batch", "simulate_batch_tolerant"]
@@ -575,23 +576,29 @@ def _dataset(model, sc: Scenario, ts: np.ndarray, rec: np.ndarray, sig: np.ndarr
     leaders = np.arange(len(model.leaders)) + topo.index_base
     rd = ("time", "robot", "axis")
     data: dict[str, Any] = {}
+    described = state_descriptions(model.controller)   # the controller's own state variables (docs: signals)
+    extra = {k: n for b in lay.ctrl_blocks if b.name in described and described[b.name].dims is not None
+             for k, n in zip(described[b.name].dims, b.shape, strict=True) if k != "axis"}   # e.g. HFNA's neuron
     for name, pos, shp in lay.rec_fields:
         size = int(np.prod(shp, dtype=int))
         block = rec[:, :, pos:pos + size]
+        dims = described[name].dims if name in described else None
         if name == "xi":
             for j, k in enumerate(("xhat", "vhat", "ahat")):
                 data[k] = (rd, block[:, :, j * d:(j + 1) * d])
         elif shp == ():
             data[name] = (("time", "robot"), block[:, :, 0])
-        elif name == "Khat":
-            data[name] = (("time", "robot", "neuron", "axis"), block.reshape(len(ts), lay.n_robots, *shp))
+        elif dims is not None and len(dims) == len(shp):
+            data[name] = (("time", "robot", *dims), block.reshape(len(ts), lay.n_robots, *shp))
         elif len(shp) == 1 and shp[0] == d:
             data[name] = (rd, block)
         else:
             dims = tuple(f"{name}_dim{j}" for j in range(len(shp)))
             data[name] = (("time", "robot", *dims), block.reshape(len(ts), lay.n_robots, *shp))
-    for j, k in enumerate(SIGNALS):
-        data[k] = (rd, sig[:, :, j])
+    own = recorded_signals(model.controller)
+    for j, k in enumerate(SIGNALS):   # the engine's generic signals and those the controller declares
+        if k in GENERIC or k in own:
+            data[k] = (rd, sig[:, :, j])
     for j, k in enumerate(LEADER_KEYS):
         data[k] = (("time", "leader", "axis"), lead[:, :, j])
     data["offsets"] = (("robot", "axis"), model.offsets)
@@ -624,23 +631,24 @@ def _dataset(model, sc: Scenario, ts: np.ndarray, rec: np.ndarray, sig: np.ndarr
         attrs["event_assumptions"] = json.dumps(ev.assumptions)
     coords: dict[str, Any] = {"time": np.asarray(ts, float), "robot": robots, "axis": np.arange(1, d + 1),
                               "leader": leaders}
-    if lay.n_neurons:
-        coords["neuron"] = np.arange(1, lay.n_neurons + 1)
+    for k, n in extra.items():   # the coordinates of the dimensions the controller's blocks declare
+        coords[k] = np.arange(1, n + 1)
     ds = xr.Dataset(data, coords=coords, attrs=attrs)
     ju = joint_units(model.plant)
     ds.attrs["joint_units"] = json.dumps(ju)
     pos = ju[0] if len(set(ju)) == 1 else "rad or m per joint (attribute joint_units)"
     vel = f"{ju[0]}/s" if len(set(ju)) == 1 else "rad/s or m/s per joint (attribute joint_units)"
     force = ("N" if ju[0] == "m" else "N m") if len(set(ju)) == 1 else "N m or N per joint (attribute joint_units)"
-    units = {"q": pos, "qd": vel, "tau": force, "tau1": force, "tau2": force, "psi": force,
-             "F": force, "eps": force, "e": pos, "ed": vel, "e_hat": pos, "ed_hat": vel, "xhat": pos, "vhat": vel,
-             "xtilde": pos, "vtilde": vel, "time": "s"}
+    units = {"q": pos, "qd": vel, "xhat": pos, "vhat": vel, "time": "s"}
     for k, u in units.items():
         if k in ds:
             ds[k].attrs["units"] = u
-    if "Khat_norm" in ds:
-        ds["Khat_norm"].attrs["long_name"] = "Frobenius norm of the RBF weights K_hat (simulation.record_khat = "\
-                                             "true records K_hat itself)"
+    for k, desc in {**GENERIC, **own, **described}.items():   # each recorded variable as its part describes it
+        if k in ds:
+            u = unit_of(desc, pos, vel, force)
+            if u:
+                ds[k].attrs["units"] = u
+            ds[k].attrs["long_name"] = desc.long_name
     return ds
 
 

@@ -48,6 +48,7 @@ from ...engine.linalg import computed_torque, spd_solve
 from ...engine.part import Config, Part, law
 from ...errors import RuleError
 from ..powers import MODES, lane_absp, lane_sigp2, smooth
+from ..signals import Recorded
 from .rbf import RBFConfig, RBFNetwork, RBFParams, features
 
 __all__ = ["HFNAConfig", "HFNAController"]
@@ -252,6 +253,19 @@ class HFNAController(Part):
     Config = HFNAConfig
     laws: ClassVar[dict[str, Any]] = {"control": control, "project": project, "lanes": lanes}
     lane_values = LANE_VALUES
+    signals: ClassVar[dict[str, Recorded]] = {
+        "s": Recorded("NTSM sliding vector s_hat_i = e_hat_i + sig(D_i^-1 o ed_hat_i)^(n4/m4), eq. (5)"),
+        "tau1": Recorded("robust and neural part of the torque, tau_i1 = -K_hat_i^T phi_i - (beta_i + varpi_hat_i) "
+                         "sgn(s_hat_i), eq. (6)", "force"),
+        "tau2": Recorded("equivalent part of the torque on the nominal model, tau_i2, eq. (6)", "force"),
+        "eps": Recorded("RBF approximation error eps_i = F_i - K_hat_i^T phi_i (Fig. 10)", "force"),
+    }
+    state: ClassVar[dict[str, Recorded]] = {
+        "Khat": Recorded("RBF weights K_hat_i, eq. (6)", "force", ("neuron", "axis")),
+        "Khat_norm": Recorded("Frobenius norm of the RBF weights K_hat (simulation.record_khat = true records K_hat "
+                              "itself)", "force"),
+        "varpi": Recorded("adaptive bound varpi_hat_i, eq. (6)", "force"),
+    }
 
     def __init__(self, cfg: HFNAConfig | None = None, *, n_robots: int, dof: int, compensation: bool = True,
                  sign: str | None = None, **kw: Any) -> None:

@@ -20,6 +20,7 @@ from ...engine.linalg import computed_torque
 from ...engine.part import Config, Part, law
 from ...errors import RuleError
 from ..powers import MODES, sigp, smooth
+from ..signals import Recorded
 
 __all__ = ["NTSMConfig", "NTSMController"]
 
@@ -81,6 +82,11 @@ class NTSMController(Part):
 
     Config = NTSMConfig
     laws: ClassVar[dict[str, Any]] = {"control": control}
+    signals: ClassVar[dict[str, Recorded]] = {   # no learned part: no eps
+        "s": Recorded("NTSM surface s_i = e_hat_i + sig(ed_hat_i)^(p/q) / gamma (Feng, Yu & Man 2002)"),
+        "tau1": Recorded("reaching part of the torque, -(k + beta) sgn(s_i)", "force"),
+        "tau2": Recorded("equivalent part of the torque on the nominal model", "force"),
+    }
 
     def __init__(self, cfg: NTSMConfig | None = None, *, n_robots: int, dof: int, **kw: Any) -> None:
         self.cfg = c = cfg if cfg is not None else NTSMConfig(**kw)

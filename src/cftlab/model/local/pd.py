@@ -13,6 +13,7 @@ from pydantic import Field
 
 from ...engine.linalg import computed_torque
 from ...engine.part import Config, Part, law
+from ..signals import Recorded
 
 __all__ = ["PDConfig", "PDController"]
 
@@ -48,6 +49,11 @@ class PDController(Part):
     Config = PDConfig
     laws: ClassVar[dict[str, Any]] = {"control": control}
     work_size = 1
+    signals: ClassVar[dict[str, Recorded]] = {   # no learned part: no eps
+        "s": Recorded("PD error variable s_i = ed_hat_i + (kp/kd) e_hat_i", "velocity"),
+        "tau1": Recorded("PD part of the torque, -kp e_hat_i - kd ed_hat_i", "force"),
+        "tau2": Recorded("computed-torque part on the nominal model, C_i0 qd_i + g_i0 + M_i0 a_hat_i", "force"),
+    }
 
     def __init__(self, cfg: PDConfig | None = None, *, n_robots: int, dof: int, **kw: Any) -> None:
         self.cfg = cfg if cfg is not None else PDConfig(**kw)
