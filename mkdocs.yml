@@ -71,6 +71,7 @@ nav:
       - The 3-D view in the browser: howto/viewer.md
       - Faults and events: howto/faults.md
       - Writing your own part: howto/extending.md
+      - The robot and leader contracts: howto/robots-and-leaders.md
       - Sweeps and studies: howto/sweeps.md
       - Debugging a law uncompiled: debugging.md
   - The model:
