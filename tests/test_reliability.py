@@ -340,6 +340,8 @@ R = "tests/test_run_dir.py"
 A = f"{F}::test_result_attribute_problems_are_one_line"
 M = f"{F}::test_damaged_sweep_manifest_is_one_line"
 KC = "tests/test_kernel_cache.py"
+V = "tests/test_view.py"
+VE = f"{V}::test_errors_are_one_line_with_exit_codes"
 DEDICATED: list[tuple[str, str, str]] = [
     ("kernel cache: two configurations of the loop (another law bound) in one cache", "each compiles once into its "
      "own directory and loads its own entries; the cache holds numba's tagged entries only, no source",
@@ -482,6 +484,30 @@ DEDICATED: list[tuple[str, str, str]] = [
      f"{R}::test_streamed_divergence_keeps_the_complete_run_and_says_where_it_stopped"),
     ("a python leader that raises", "exit 2 'raised RuntimeError at t = ...'; nothing written",
      f"{B}::test_python_leader_error_through_the_cli_exits_2"),
+]
+DEDICATED += [   # cftlab view (src/cftlab/view.py)
+    ("view: a result file that does not exist", "exit 2; says `result file '...' does not exist`", VE),
+    ("view: a directory in place of the result", "exit 2; says `... is a directory; expected a result.nc file`", VE),
+    ("view: a NetCDF file that is not a cftlab result", "exit 2; says `... is not a cftlab result (format attribute "
+     "None`", VE),
+    ("view: a result edited after writing (an attribute changed)", "exit 2; says `the variables do not match the "
+     "checksum`; nothing written", VE),
+    ("view --time outside the run, negative or nan", "exit 2; says `--time = 99: outside the run [0, 1] s` or "
+     "`--time = nan: expected a finite time in seconds`", VE),
+    ("view --port 70000", "exit 2; says `--port = 70000: expected a port number 0..65535 (0: a free one)`", VE),
+    ("view --host 256.1.2.3", "exit 2; says `--host = '256.1.2.3': not an address of this machine`", VE),
+    ("view --screenshot x.jpg", "exit 2; says `--screenshot = '...x.jpg': expected a .png file name`", VE),
+    ("view --screenshot x.png --size 10x10", "exit 2; says `--size = '10x10': expected WIDTHxHEIGHT in pixels, each "
+     "64..8192`", VE),
+    ("view --screenshot with CFTLAB_CHROMIUM naming no program", "exit 2; says `CFTLAB_CHROMIUM = '/no/such/chromium':"
+     " no such program`", VE),
+    ("view --port of a port another viewer listens on", "exit 2; says `--port = N: already in use on 127.0.0.1 "
+     "(another program listens there); choose another --port, or --port 0 for a free one`",
+     f"{V}::test_server_serves_the_page_only_and_stops_on_ctrl_c"),
+    ("view without the viewer extra (viser not importable)", "exit 2; says `cftlab view needs the viewer extra: pip "
+     "install \"cftlab[viewer]\"`", f"{V}::test_without_the_viewer_extra"),
+    ("view of a diverged run (NaN after its last finite state)", "viewed up to its last finite state",
+     f"{V}::test_a_stopped_run_is_viewed_up_to_its_last_state"),
 ]
 
 
