@@ -68,9 +68,19 @@ CRITERIA = {
 }
 
 
+def _hfna_table(sc: Any) -> Any:
+    """The HFNA gains the claims are measured with: the controller table when the scenario chooses an HFNA kind,
+    else its ``[controller.hfna]`` table (or HFNA's defaults), as the variants switch to it."""
+    from .registry import CONTROLLERS
+
+    if CONTROLLERS[sc.controller.kind].table == "hfna":
+        return sc.controller
+    return sc.with_overrides({"controller.kind": "hfna"}).controller
+
+
 def _variants(sc: Any) -> dict[str, dict[str, Any]]:
     """The controller variants of one regime: name -> overrides (``matched`` is filled per sample)."""
-    c = sc.controller
+    c = _hfna_table(sc)
     beta = float(np.max(np.atleast_1d(c.beta)))
     v: dict[str, dict[str, Any]] = {
         "hfna": {"controller.kind": "hfna"},
@@ -244,7 +254,7 @@ def _sample(sc: Any, seed: int, variants: Sequence[str]) -> dict[str, Any]:
             if varpi_max is None:
                 out["matched.status"] = "hfna run failed"
                 continue
-            ov["controller.beta"] = float(np.max(np.atleast_1d(psc.controller.beta))) + varpi_max
+            ov["controller.beta"] = float(np.max(np.atleast_1d(_hfna_table(psc).beta))) + varpi_max
             out["matched.beta"] = ov["controller.beta"]
         if name.startswith("sign_") and psc.simulation.adaptive:
             ov.update(EXACT_SIGN_STEP)
@@ -298,7 +308,7 @@ BASELINES = {   # variant -> how the table names it
 
 def _rules(sc: Any, T_e: float) -> list[dict[str, Any]]:
     """The claims of one regime: key, text, figure, the per-sample test and its labels."""
-    c = sc.controller
+    c = _hfna_table(sc)
     beta = float(np.max(np.atleast_1d(c.beta)))
     why = ", the paper's" if beta == PAPER_BETA else ", chosen so that the robust term alone fails"
     tanh = c.sign == "tanh"
