@@ -3,7 +3,8 @@
 #
 # A controller is one Python file with four things:
 #
-# 1. a pydantic `Config`, whose fields and rules become the table `[controller.<table>]` of a scenario;
+# 1. a pydantic `Config`, whose fields and rules become the keys of `[controller]` when the kind is chosen (or
+#    of its table `[controller.<table>]`);
 # 2. a `NamedTuple` of parameters, which the compiled law reads by name (`P.lam`);
 # 3. the per-robot state blocks it declares (`blocks`), integrated with the robots by the same step;
 # 4. its law, a `@cft.law` function in the subset of Python that numba compiles.
@@ -48,6 +49,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import matplotlib.pyplot as plt
+import tomli_w
 from _common import save, workdir
 
 import cftlab as cft
@@ -117,15 +119,17 @@ cft.register_controller("my-smc", SMCController, table="smc")
 #
 # Put the file next to your scenario and name it in `plugins`. A path relative to the scenario file works,
 # and so does a module name found in the scenario's folder. Then set `controller.kind` and the controller's
-# table. Here the scenario is the paper's system, written out as a file with those three changes:
+# keys: the keys of `[controller]` are the chosen kind's own (here in its table `[controller.smc]`; at the top
+# level of `[controller]` works too). Here the scenario is the paper's system, written out as a file with those
+# three changes (the paper's HFNA gains are HFNA's keys, so they go):
 
 # %%
 folder = workdir("04_own_controller")
 (folder / "my_smc.py").write_text(CONTROLLER)
-text = cft.load_scenario("paper", ["simulation.t_end=3.0"]).to_toml()
-text = text.replace("plugins = []", 'plugins = ["./my_smc.py"]').replace('kind = "hfna"', 'kind = "my-smc"', 1)
-text += "\n[controller.smc]\nlam = 5.0\nK = 20.0\nk = 5.0\nphi = 0.05\nki = 2.0\n"
-(folder / "smc.toml").write_text(text)
+data = cft.load_scenario("paper", ["simulation.t_end=3.0"]).to_dict()
+data["plugins"] = ["./my_smc.py"]
+data["controller"] = {"kind": "my-smc", "smc": {"lam": 5.0, "K": 20.0, "k": 5.0, "phi": 0.05, "ki": 2.0}}
+(folder / "smc.toml").write_text(tomli_w.dumps(data))
 
 # %% [markdown]
 # A scenario that names Python code runs only with an explicit opt-in: `allow_python=True` here,
