@@ -4,6 +4,7 @@ that lose nothing."""
 
 from __future__ import annotations
 
+import sys
 import tomllib
 
 import pytest
@@ -83,3 +84,24 @@ def test_compare_switches_keep_the_numbers_of_before():
     """The three_link ntsm run of cftlab compare used HFNA's beta = 10 (shared table); it still does."""
     sc = cft.load_scenario("three_link", ["controller.kind=ntsm"])
     assert sc.build().controller.params().gain == 10.0 + 5.0   # k + beta
+
+
+def test_a_kind_switch_to_a_plugin_named_by_an_override(tmp_path):
+    """``load_scenario("paper", ['plugins=[...]', 'controller.kind=...'])`` (benchmarks/bench_compile.py): the
+    plugin is imported before the switch, so HFNA's gains move to [controller.hfna]."""
+    (tmp_path / "ct_switch_mod.py").write_text(
+        "from typing import Any, ClassVar\nimport cftlab as cft\nfrom cftlab.engine.part import Config, Part\n"
+        "from tests.test_extension import pid_law\n\n"
+        "class Cfg(Config):\n    kp: float = 1.0\n\n"
+        "class Ctl(Part):\n    Config = Cfg\n    laws: ClassVar[dict[str, Any]] = {'control': pid_law}\n\n"
+        "cft.register_controller('ct-switch', Ctl)\n")
+    from cftlab import registry
+
+    try:
+        sc = cft.load_scenario("paper", [f'plugins=["{tmp_path / "ct_switch_mod.py"}"]', "controller.kind=ct-switch",
+                                         "controller.kp=3.0"], allow_python=True)
+        assert sc.controller.kp == 3.0 and sc.controller.hfna.beta == 50.0
+    finally:
+        registry.CONTROLLERS.pop("ct-switch", None)
+        registry._VERSION[0] += 1
+        sys.modules.pop("ct_switch_mod", None)

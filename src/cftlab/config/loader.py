@@ -311,9 +311,10 @@ def load_scenario(name_or_path: str | Path, overrides: list[str] | dict[str, Any
     if overrides:
         keys = overrides if isinstance(overrides, dict) else [parse_override(o)[0] for o in overrides]
         if any(".".join(k) == "controller.kind" if isinstance(k, list) else k == "controller.kind" for k in keys):
-            # a kind switch needs the kinds the file's plugins register
-            _import_plugins({**data, "plugins": list(data.get("plugins", []))}
-                            if isinstance(data.get("plugins", []), list) else data, allow_python, base)
+            # a kind switch needs the kinds that the plugins register (those of the file and of the overrides)
+            first = apply_overrides(data, overrides)
+            if isinstance(first.get("plugins", []), list):
+                _import_plugins({**first, "plugins": list(first.get("plugins", []))}, allow_python, base)
         data = apply_overrides(data, overrides)
     return from_dict(data, source=source, allow_python=allow_python, base_dir=base)
 
