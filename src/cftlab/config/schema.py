@@ -218,9 +218,19 @@ class ControllerBase(Config):
                     del out[tab]
         return out
 
-    def kind_config(self) -> Config:
-        """The selected kind's own table, as its ``Config`` (the top-level keys other than the generic ones)."""
+    def kind_config(self) -> Config | None:
+        """The selected kind's own table.
+
+        Returns
+        -------
+        Config or None
+            The top-level keys other than the generic ones, as the kind's ``Config`` (validated again, so a value
+            that ``config/build.py`` resolved, such as ``adapt_start = "Te"``, is the resolved one); None for a kind
+            registered without a ``Config``.
+        """
         cfg = registry.CONTROLLERS[self.kind].config
+        if cfg is None:
+            return None
         return cfg.model_validate({k: getattr(self, k) for k in cfg.model_fields})
 
     def __getattr__(self, name: str) -> Any:
@@ -240,8 +250,19 @@ _MODELS: dict[tuple[int, str], type] = {}
 
 
 def controller_model(kind: str) -> type:
-    """The model of a ``controller`` table of ``kind``: the kind's ``Config`` fields, the generic fields of
-    :class:`ControllerBase` and one sub-table field per other registered table (its ``Config``, its defaults)."""
+    """The model of a ``controller`` table of ``kind`` for the kinds registered now (cached per registry version).
+
+    Parameters
+    ----------
+    kind : str
+        A registered controller kind.
+
+    Returns
+    -------
+    type
+        A subclass of :class:`ControllerBase` and of the kind's ``Config``: the kind's fields, the generic fields
+        and one sub-table field per other registered table (its ``Config``, its defaults), named by the table.
+    """
     key = (registry.version(), kind)
     if key in _MODELS:
         return _MODELS[key]
@@ -267,9 +288,27 @@ def _kind_keys(spec: Any) -> set[str]:
 
 
 def controller_table(v: Any) -> Any:
-    """Validate a ``controller`` table: ``kind``, the generic fields, the kind's own keys (at the top level, or in
-    its sub-table ``[controller.<table>]``, not both) and other kinds' sub-tables. A top-level key that is not
-    the kind's is a one-line error naming the key and the kind."""
+    """Validate a ``controller`` table (the validator of the scenario's ``controller`` field).
+
+    Parameters
+    ----------
+    v : dict or ControllerBase
+        The raw table: ``kind``, the generic fields, the kind's own keys (at the top level, or in its sub-table
+        ``[controller.<table>]``, not both) and other kinds' sub-tables; or a validated table.
+
+    Returns
+    -------
+    ControllerBase
+        An instance of :func:`controller_model` of its kind.
+
+    Raises
+    ------
+    RuleError
+        An unknown kind; a top-level key that is not the kind's (naming the key, the kind and the kind whose key it
+        is); a key given both at the top level and in the kind's sub-table.
+    pydantic.ValidationError
+        A value that breaks the kind's ``Config`` (keys from the kind's sub-table are located in it).
+    """
     if isinstance(v, ControllerBase):
         if type(v) is controller_model(v.kind):
             return v
@@ -324,12 +363,26 @@ def _relocated(exc: ValidationError, tab: str, moved: set[str]) -> ValidationErr
 
 
 def switch_controller(table: dict[str, Any], kind: str) -> dict[str, Any]:
-    """The raw ``controller`` table ``table`` switched to ``kind`` (``--set controller.kind=...``,
-    ``with_overrides({"controller.kind": ...})``), losing nothing: the old kind's own keys move into its sub-table
-    ``[controller.<its table>]``; the new kind's keys come from its sub-table when given there, and otherwise from
-    the old kind's keys of the same name (``beta``, ``sign``, ``boundary_layer`` of HFNA for ``ntsm``). Kinds that
-    share a table (``hfna``, ``ft-no-compensation``, ``smc-sign``) keep it. An unknown kind is left to the
-    schema's error."""
+    """A raw ``controller`` table switched to another kind, losing nothing (``--set controller.kind=...``,
+    ``with_overrides({"controller.kind": ...})``, :func:`cftlab.robustness.robustness_study`).
+
+    The old kind's own keys move into its sub-table ``[controller.<its table>]``; the new kind's keys come from its
+    sub-table when given there, and otherwise from the old kind's keys of the same name (``beta``, ``sign``,
+    ``boundary_layer`` of HFNA for ``ntsm``). Kinds that share a table (``hfna``, ``ft-no-compensation``,
+    ``smc-sign``) keep it.
+
+    Parameters
+    ----------
+    table : dict
+        The raw table (as read from TOML or dumped by ``to_dict``); not modified.
+    kind : str
+        The new kind. An unknown kind only replaces ``kind`` (the schema then names it).
+
+    Returns
+    -------
+    dict
+        The switched table.
+    """
     old = table.get("kind", ControllerBase.model_fields["kind"].default)
     a, b = registry.CONTROLLERS.get(old), registry.CONTROLLERS.get(kind)
     if old == kind or a is None or b is None or a.config is None or (a.table is not None and a.table == b.table):

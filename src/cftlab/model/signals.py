@@ -60,8 +60,18 @@ DEFAULT: dict[str, Recorded] = {
 
 
 def recorded_signals(controller: Any) -> dict[str, Recorded]:
-    """The controller's recorded signals, in the engine's order: ``{name: Recorded}`` for the names of
-    :data:`CONTROLLER_SIGNALS` that ``controller`` (a part or its class) declares in ``signals``.
+    """The controller's recorded signals, in the engine's order.
+
+    Parameters
+    ----------
+    controller : Part or type
+        A controller part or its class.
+
+    Returns
+    -------
+    dict
+        ``{name: Recorded}`` for the names of :data:`CONTROLLER_SIGNALS` it declares in ``signals``
+        (:data:`DEFAULT` without a declaration).
 
     Raises
     ------
@@ -85,10 +95,35 @@ def recorded_signals(controller: Any) -> dict[str, Recorded]:
 
 
 def state_descriptions(controller: Any) -> dict[str, Recorded]:
-    """The controller's descriptions of its recorded state variables (``state``; empty without one)."""
+    """The controller's descriptions of its recorded state variables.
+
+    Parameters
+    ----------
+    controller : Part or type
+        A controller part or its class.
+
+    Returns
+    -------
+    dict
+        ``{recorded variable: Recorded}`` from its ``state`` attribute (empty without one).
+    """
     return dict(getattr(controller, "state", None) or {})
 
 
 def unit_of(rec: Recorded, pos: str, vel: str, force: str) -> str:
-    """The units string of ``rec`` for the run's joints (``pos``, ``vel``, ``force``: as the result writes them)."""
+    """The units string of ``rec`` for the run's joints.
+
+    Parameters
+    ----------
+    rec : Recorded
+        The description.
+    pos, vel, force : str
+        The run's position, velocity and force units as the result writes them (``"rad"``, ``"rad/s"``,
+        ``"N m"``; mixed joints: a sentence naming ``joint_units``).
+
+    Returns
+    -------
+    str
+        ``pos``, ``vel`` or ``force`` for ``"position"``, ``"velocity"``, ``"force"``; else ``rec.units``.
+    """
     return {"position": pos, "velocity": vel, "force": force}.get(rec.units, rec.units)
