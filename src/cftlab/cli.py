@@ -67,12 +67,13 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-def _summary_table(summary: dict[str, Any], title: str):
+def _summary_table(summary: dict[str, Any], title: str, controller: str | None = None):
     from rich.table import Table
 
     u = summary.get("joint_unit", "rad")   # rad, m (prismatic joints) or "rad, m"
     force = {"rad": "N·m", "m": "N"}.get(u, "N·m, N")
     rows = [
+        ("controller", "controller_kind", ""),
         ("observer settled (max|x~|,|v~|,|a~| < tol)", "observer_time", "s"),
         ("  position estimate |x~| < tol", "observer_time_x", "s"),
         ("  velocity estimate |v~| < tol", "observer_time_v", "s"),
@@ -98,6 +99,8 @@ def _summary_table(summary: dict[str, Any], title: str):
         ("convergence check", "convergence_passed", ""),
     ]
     summary = dict(summary)
+    if controller:
+        summary["controller_kind"] = controller
     if "steps_accepted" in summary:
         summary["steps"] = f"{summary['steps_accepted']} / {summary['steps_rejected']}"
         summary["step_range"] = f"{summary['step_min']:.3g} / {summary['step_max']:.3g}"
@@ -439,7 +442,7 @@ def run(scenario: ScenarioArg = "paper",
     sim = sc.simulation
     how = f"rtol = {sim.rtol:g}" if sim.adaptive else f"dt = {sim.dt:g} s"
     con.print(_summary_table(summ, f"cftlab run {sc.name} (seed {sim.seed}, {sim.integrator}, {how}, "
-                                   f"t_end = {sim.t_end:g} s)"))
+                                   f"t_end = {sim.t_end:g} s)", res.attrs.get("controller")))
     con.print(f"wrote {out_dir / 'result.nc'} and {out_dir / 'summary.json'} "
               f"(total {time.perf_counter() - t_start:.1f} s)")
     try:
@@ -719,9 +722,9 @@ def check(scenario: ScenarioArg = "paper", set_: SetOpt = None,
     else:
         evs = "(large graph: not listed)"
     t.add_row("eig(L + B)", f"min Re = {rep.eig_min_real:.4g}; {{{evs}}}")
-    t.add_row("controller: m4 < n4 < 2 m4", f"ok ({c.m4} < {c.n4} < {2 * c.m4})")
-    t.add_row("controller: m3/n3 >= 1 + m4/n4 (docs/model.md §11.2)",
-              f"ok ({c.m3 / c.n3:.4g} >= {1 + c.m4 / c.n4:.4g})")
+    rows = getattr(model.controller, "check_rows", None)   # the controller's own rules, as it states them
+    for check, result in rows() if rows is not None else [(f"controller: {c.kind}", "ok (its table is valid)")]:
+        t.add_row(check, result)
     t.add_row("observer: m1/n1 > 1 > m2/n2", f"ok ({o.m1 / o.n1:g} > 1 > {o.m2 / o.n2:g})")
     bounds = model.leaders.acceleration_bounds(sc.simulation.t_end)
     shown = ", ".join(f"{b:.4g}" for b in bounds) if len(bounds) <= 10 else \
@@ -804,7 +807,7 @@ def summary(result: Annotated[Path, typer.Argument(help="A result.nc written by 
     if status != "complete":
         con.print(f"[bold red]status: {status}[/] — the run stopped at t = {last:g} s "
                   f"of {end:g} s; the metrics below describe that part only")
-    con.print(_summary_table(summ, f"{result} (status {status})"))
+    con.print(_summary_table(summ, f"{result} (status {status})", res.attrs.get("controller")))
     if status != "complete":
         raise typer.Exit(4)
 
@@ -830,14 +833,19 @@ def bounds(scenario: ScenarioArg, set_: SetOpt = None) -> None:
     try:
         sc = _load(scenario, set_)
         obs = B.observer_phase(sc)
-        reach, slide = B.local_phases(sc)
-        times = B.paper_times(sc)
     except CftlabError as exc:
         _fail(str(exc))
+    try:
+        reach, slide = B.local_phases(sc)
+        times = B.paper_times(sc)
+    except CftlabError as exc:   # a controller without HFNA's law: the observer's bound only
+        local_note = str(exc)
+    else:
+        local_note = None
     t = Table(title=f"settling-time bounds of {sc.name}", header_style="bold")
     for col in ("phase", "sigma", "eta", "p", "q", "theta", "classical", "theta-variant", "exact (least)"):
         t.add_column(col, justify="right" if col != "phase" else "left")
-    for ph in (obs, reach, slide):
+    for ph in (obs,) if local_note else (obs, reach, slide):
         try:
             tv = f"{ph.bound('theta'):.4f}"
         except CftlabError:
@@ -846,6 +854,9 @@ def bounds(scenario: ScenarioArg, set_: SetOpt = None) -> None:
                   f"{ph.bound('classical'):.4f}", tv, f"{ph.bound('exact'):.4f}")
     con = _console()
     con.print(t)
+    if local_note:
+        con.print(f"T_e = {obs.bound('classical'):.4f} s (eq. (15)); no local-layer bound: {local_note}")
+        return
     t2 = Table(title="T_e, T_l, T_f = T_e + T_l (s)", header_style="bold")
     for col in ("convention", "T_e", "T_l", "T_f", "how"):
         t2.add_column(col)
@@ -940,7 +951,8 @@ def rerun(sweep_dir: Annotated[Path, typer.Argument(help="A sweep output directo
         _write_outputs(out, {"result.nc": lambda p: write_netcdf(res.ds, p),
                              "summary.json": lambda p: p.write_text(json.dumps(summ, indent=2) + "\n")},
                        manifest=True)
-    _console().print(_summary_table(summ, f"sample {sample} of {sweep_dir} (seed {res.seed})"))
+    _console().print(_summary_table(summ, f"sample {sample} of {sweep_dir} (seed {res.seed})",
+                                                   res.attrs.get("controller")))
 
 
 study_app = typer.Typer(help="Studies that test the paper's claims by simulation.", no_args_is_help=True)

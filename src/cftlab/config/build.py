@@ -145,7 +145,7 @@ def build_system(sc: Any, check_graph: bool = True) -> Any:
     with scenario_path(sc._base_dir):   # a python leader's module next to the scenario file is found first
         leaders = _part("leaders", lambda: LeaderSet(sc.leaders, d))
     c = sc.controller
-    if c.adapt_start == "Te":  # adaptation starts at the observer's settling bound T_e (docs/model.md §6.7)
+    if getattr(c, "adapt_start", None) == "Te":  # adaptation from the observer's settling bound T_e (model.md §6.7)
         from ..bounds import observer_time
 
         c = c.model_copy(update={"adapt_start": observer_time(sc)})

@@ -48,6 +48,7 @@ from ...engine.linalg import computed_torque, spd_solve
 from ...engine.part import Config, Part, law
 from ...errors import RuleError
 from ..powers import MODES, lane_absp, lane_sigp2, smooth
+from ..signals import Recorded
 from .rbf import RBFConfig, RBFNetwork, RBFParams, features
 
 __all__ = ["HFNAConfig", "HFNAController"]
@@ -252,6 +253,19 @@ class HFNAController(Part):
     Config = HFNAConfig
     laws: ClassVar[dict[str, Any]] = {"control": control, "project": project, "lanes": lanes}
     lane_values = LANE_VALUES
+    signals: ClassVar[dict[str, Recorded]] = {
+        "s": Recorded("NTSM sliding vector s_hat_i = e_hat_i + sig(D_i^-1 o ed_hat_i)^(n4/m4), eq. (5)"),
+        "tau1": Recorded("robust and neural part of the torque, tau_i1 = -K_hat_i^T phi_i - (beta_i + varpi_hat_i) "
+                         "sgn(s_hat_i), eq. (6)", "force"),
+        "tau2": Recorded("equivalent part of the torque on the nominal model, tau_i2, eq. (6)", "force"),
+        "eps": Recorded("RBF approximation error eps_i = F_i - K_hat_i^T phi_i (Fig. 10)", "force"),
+    }
+    state: ClassVar[dict[str, Recorded]] = {
+        "Khat": Recorded("RBF weights K_hat_i, eq. (6)", "force", ("neuron", "axis")),
+        "Khat_norm": Recorded("Frobenius norm of the RBF weights K_hat (simulation.record_khat = true records K_hat "
+                              "itself)", "force"),
+        "varpi": Recorded("adaptive bound varpi_hat_i, eq. (6)", "force"),
+    }
 
     def __init__(self, cfg: HFNAConfig | None = None, *, n_robots: int, dof: int, compensation: bool = True,
                  sign: str | None = None, **kw: Any) -> None:
@@ -278,6 +292,13 @@ class HFNAController(Part):
     def n_neurons(self) -> int:
         return self.rbf.n_neurons
 
+    def check_rows(self) -> list[tuple[str, str]]:
+        """The rules of eq. (6) that ``cftlab check`` lists, with their values (checked by :class:`HFNAConfig`)."""
+        c = self.cfg
+        return [("controller: m4 < n4 < 2 m4", f"ok ({c.m4} < {c.n4} < {2 * c.m4})"),
+                ("controller: m3/n3 >= 1 + m4/n4 (docs/model.md §11.2)",
+                 f"ok ({c.m3 / c.n3:.4g} >= {1 + c.m4 / c.n4:.4g})")]
+
     @property
     def work_size(self) -> int:
         return 3 * self.dof + self.rbf.n_neurons + self.dof * self.dof
@@ -296,14 +317,15 @@ class HFNAController(Part):
 
 
 def register(registry: Any) -> None:
-    """The paper's controller and its two variants (``ft-no-compensation``, ``smc-sign``)."""
+    """The paper's controller and its two variants (``ft-no-compensation``, ``smc-sign``): one table of gains,
+    :class:`HFNAConfig` (the top level of ``[controller]`` when one of them is chosen, ``[controller.hfna]``
+    otherwise)."""
     def kind(compensation: bool, sign: str | None) -> Any:
-        def build(common: Any, sub: Any, n_robots: int, dof: int) -> HFNAController:
-            return HFNAController(common.hfna_config(), n_robots=n_robots, dof=dof, compensation=compensation,
-                                  sign=sign)
+        def build(common: Any, sub: HFNAConfig, n_robots: int, dof: int) -> HFNAController:
+            return HFNAController(sub, n_robots=n_robots, dof=dof, compensation=compensation, sign=sign)
         return build
 
     for name, b, doc in (("hfna", kind(True, None), "the paper's HFNA local layer, eq. (6)"),
                          ("ft-no-compensation", kind(False, None), "HFNA without the neural/adaptive part"),
                          ("smc-sign", kind(True, "sign"), "HFNA with the exact sign")):
-        registry.CONTROLLERS[name] = registry.ControllerSpec(name, b, None, None, doc)
+        registry.CONTROLLERS[name] = registry.ControllerSpec(name, b, "hfna", HFNAConfig, doc, __name__)
