@@ -1126,6 +1126,64 @@ def study_robustness(scenario: ScenarioArg = "paper",
     con.print(f"wrote {out}/robustness.csv, robustness.json, robustness.png, robustness.pdf")
 
 
+@study_app.command("sampling")
+def study_sampling(scenario: ScenarioArg = "paper",
+                   periods: Annotated[str, typer.Option(help="Controller periods in ms (> 0), comma-separated.")] =
+                   "0.1,0.2,0.5,1,2,5,10",
+                   samples: Annotated[int, typer.Option(help="Seeded initial draws per period.")] = 3,
+                   seed: Annotated[int, typer.Option(help="Root seed.")] = 0,
+                   delay: Annotated[bool, typer.Option("--delay", help="Also run every period with one period of "
+                                                       "computation delay.")] = False,
+                   t_end: Annotated[float | None, typer.Option(help="Horizon (default: the scenario's).")] = None,
+                   workers: Annotated[int, typer.Option(help="Local worker processes.")] = 1,
+                   scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address tcp://host:port.")]
+                   = None,
+                   set_: SetOpt = None,
+                   out: Annotated[Path, typer.Option(help="Output directory (resumable).")] = Path("runs/sampling"),
+                   progress: Annotated[bool, typer.Option(help="Show progress bars.")] = True) -> None:
+    """A digital controller at each period (zero-order hold) against the continuous one: error, settling, torque."""
+    _check_out(out)
+    _check_seed(seed)
+    from rich.table import Table
+
+    from .errors import CftlabError
+    from .sampling_study import sampling_study
+
+    for part in periods.split(","):
+        try:
+            if float(part) <= 0:
+                _fail(f"--periods = {periods!r}: {part.strip()} is not a period > 0 (in ms; the continuous baseline "
+                      "is always run)")
+        except ValueError:
+            pass   # _floats names it
+    ms = _floats("--periods", periods)
+    if samples < 1:
+        _fail(f"--samples = {samples}: expected >= 1")
+    try:
+        sc = _load(scenario, set_)
+        res = sampling_study(sc, [v / 1000 for v in ms], samples=samples, seed=seed, out=out, delay=delay,
+                             workers=workers, scheduler=scheduler, t_end=t_end, progress=progress)
+    except CftlabError as exc:
+        _fail(str(exc))
+    a = f"{res['after']:g} s"
+    t = Table(title=f"sampled-data {sc.name} ({samples} seeds per period; means; {res['integrator']} at dt = "
+                    f"{res['dt']:g} s, {res['t_end']:g} s)", header_style="bold")
+    for col in ("period (ms)", "delay", "final max|e|", f"RMS e after {a}", "within ±0.1 from",
+                f"chattering after {a}", "max|tau|", "settled", "failed"):
+        t.add_column(col, justify="right")
+
+    def f(v: Any) -> str:
+        return "-" if v is None else f"{v:.3g}"
+
+    for r in res["table"]:
+        t.add_row("continuous" if r["period_ms"] == 0 else f"{r['period_ms']:g}", "yes" if r["delay"] else "no",
+                  f(r["final_max_abs_e"]), f(r["rms_error_after"]), f(r["tracking_time"]), f(r["chattering"]),
+                  f(r["peak_torque"]), f"{r['settled']}/{samples}", str(r["failed"]))
+    con = _console()
+    con.print(t)
+    con.print(f"wrote {out}/sampling.csv, sampling.json, sampling.png, sampling.pdf")
+
+
 @app.command()
 def converge(scenario: ScenarioArg = "paper",
              seed: Annotated[int | None, typer.Option(help="Seed (default: the scenario's).")] = None,
