@@ -6,7 +6,10 @@ initial draws, as seeded, resumable sweeps (``cftlab.sweep``) with the same seed
 With ``delay`` every period is run a second time with one period of computation delay (``controller.delay``).
 Every run of the study integrates with one step ``dt`` (:func:`study_dt`: the largest step that divides every
 period and the record interval and is not above the scenario's), so that the runs differ by the hold only; the
-scenario's integrator is kept. Each sample is reduced in its worker to :func:`sample_metrics`. Output::
+scenario's integrator is kept. The runs record every 1 ms (or the scenario's interval when it is shorter): the
+chattering is measured on the records, and a 10 ms record of a 1 ms hold sees one in ten of its jumps (on the
+paper, seed 0, T = 1 ms: 2.7e3 N·m/s on 10 ms records, 1.0e5 on 1 ms records; the errors agree to 1e-5).
+Each sample is reduced in its worker to :func:`sample_metrics`. Output::
 
     sampling.csv      one row per (period, delay): means over the seeds, and the failed (diverged) samples
     sampling.json     the periods, seeds, dt, scenario and the same table
@@ -31,9 +34,10 @@ __all__ = ["METRICS", "plot_sampling", "sample_metrics", "sampling_study", "stud
 METRICS = ("final_max_abs_e", "rms_error_after", "tracking_time", "chattering", "peak_torque")
 LABELS = {"final_max_abs_e": "final max |e| (rad)", "rms_error_after": "RMS e after t_a (rad)",
           "tracking_time": "all |e| within ±0.1 from (s)", "chattering": "TV(τ) per s after t_a (N·m/s)",
-          "peak_torque": "max |τ| (N·m)"}
+          "peak_torque": "max |τ| commanded (N·m)"}
 AFTER = 5.0        # s: the transient's end for the RMS error and the chattering (half the run if that is shorter)
 MAX_REFINE = 100   # the study's step may be at most this many times smaller than the scenario's
+RECORD = 1e-3      # s: the study records at least this often, so that the chattering of a hold of >= 1 ms is exact
 
 
 def sample_metrics(ds: Any) -> dict[str, Any]:
@@ -64,7 +68,7 @@ def sample_metrics(ds: Any) -> dict[str, Any]:
 
 
 def _rational(v: float) -> Fraction:
-    return Fraction(v).limit_denominator(10**9)
+    return Fraction(v).limit_denominator(10**12)
 
 
 def study_dt(dt: float, periods: Sequence[float], record_every: float) -> float:
@@ -106,7 +110,7 @@ def _ms(period: float) -> str:
 def sampling_study(sc: Any, periods: Sequence[float] = (1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2), *,
                    samples: int = 3, seed: int = 0, out: str | Path = "runs/sampling", delay: bool = False,
                    workers: int = 1, scheduler: str | None = None, t_end: float | None = None,
-                   progress: bool = True) -> dict[str, Any]:
+                   record_every: float | None = None, progress: bool = True) -> dict[str, Any]:
     """Run (or resume) the study; returns ``{"table": [...], "periods", "dt", "seeds", ...}``.
 
     Parameters
@@ -127,6 +131,9 @@ def sampling_study(sc: Any, periods: Sequence[float] = (1e-4, 2e-4, 5e-4, 1e-3, 
         As in :func:`cftlab.sweep.run_sweep`.
     t_end : float, optional
         The horizon (s; default: the scenario's).
+    record_every : float, optional
+        The record interval (s; default: the scenario's or 1 ms, whichever is shorter). The chattering is exact
+        for periods that are multiples of it, and a lower bound for shorter ones.
     progress : bool
         Show the sweeps' progress bars.
 
@@ -157,6 +164,8 @@ def sampling_study(sc: Any, periods: Sequence[float] = (1e-4, 2e-4, 5e-4, 1e-3, 
     simcfg = raw["simulation"]
     if t_end is not None:
         simcfg["t_end"] = float(t_end)
+    simcfg["record_every"] = float(record_every) if record_every is not None else \
+        min(float(simcfg["record_every"]), RECORD)
     sc_dt = float(simcfg["dt"])
     dt = study_dt(sc_dt, ps, float(simcfg["record_every"]))
     simcfg["dt"] = dt
@@ -204,17 +213,23 @@ def sampling_study(sc: Any, periods: Sequence[float] = (1e-4, 2e-4, 5e-4, 1e-3, 
 
 def plot_sampling(res: dict[str, Any]):
     """One panel per metric against the period on log axes: the sampled controller (and, when run, with one
-    period of delay) as lines, the continuous baseline as a horizontal dashed line."""
+    period of delay) as lines, the continuous baseline as a horizontal dashed line; the settling time is the mean
+    over the seeds that settled (a missing point: none did)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
+    from matplotlib.transforms import blended_transform_factory
 
-    fig, axes = plt.subplots(1, len(METRICS), figsize=(3.3 * len(METRICS), 3.3), constrained_layout=True)
+    fig, axs = plt.subplots(2, 3, figsize=(11.5, 6.6), constrained_layout=True)
+    axes = axs.ravel()
+    periods = [p * 1e3 for p in res["periods"]]
     base = next(r for r in res["table"] if r["period_ms"] == 0.0)
     styles = [(False, "zero-order hold", "C0", "o")] + ([(True, "hold + one-period delay", "C3", "s")]
                                                         if res["delay"] else [])
-    for ax, m in zip(axes, METRICS, strict=True):
+    rec = f"{res['record_every'] * 1e3:g} ms"
+    for ax, m in zip(axes, METRICS, strict=False):
         finite = []
         for delayed, label, color, marker in styles:
             rows = [r for r in res["table"] if r["period_ms"] > 0 and r["delay"] == delayed]
@@ -222,23 +237,41 @@ def plot_sampling(res: dict[str, Any]):
             ys = [np.nan if r[m] is None else r[m] for r in rows]
             ax.plot(xs, ys, marker=marker, ms=4, lw=1.3, color=color, label=label)
             for x, y, r in zip(xs, ys, rows, strict=True):
-                if r["failed"]:
-                    ax.annotate(f"{r['failed']} diverged", (x, y if np.isfinite(y) else 1.0), fontsize=6,
-                                color=color, xycoords=("data", "data" if np.isfinite(y) else "axes fraction"))
+                if r["failed"] and np.isfinite(y):
+                    ax.annotate(f"{r['failed']} diverged", (x, y), fontsize=6, color=color)
+            never = [x for x, y in zip(xs, ys, strict=True) if not np.isfinite(y)]
+            if m == "tracking_time" and never:   # no seed settled: marked at the top of the panel
+                ax.plot(never, [0.96 - 0.05 * delayed] * len(never), ls="none", marker="x", color=color, ms=5,
+                        transform=blended_transform_factory(ax.transData, ax.transAxes),
+                        label="no seed settled" if not delayed else None)
             finite += [y for y in ys if np.isfinite(y) and y > 0]
         if base[m] is not None:
             ax.axhline(base[m], color="0.35", ls="--", lw=1.1, label="continuous")
             finite.append(base[m])
         ax.set_xscale("log")
-        if finite and all(v > 0 for v in finite):
+        ax.set_xlim(periods[0] / 1.4, periods[-1] * 1.4)
+        ax.set_xticks(periods, [f"{p:g}" for p in periods], fontsize=8)
+        ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
+        if m != "tracking_time" and finite and all(v > 0 for v in finite):
             ax.set_yscale("log")
         if not finite:
             ax.text(0.5, 0.5, "no data (never within ±0.1)", transform=ax.transAxes, ha="center", va="center",
                     fontsize=7, color="0.4")
         ax.set_xlabel("controller period T (ms)")
-        ax.set_title(LABELS[m].replace("t_a", f"{res['after']:g} s"), fontsize=9)
+        title = LABELS[m].replace("t_a", f"{res['after']:g} s")
+        ax.set_title(title + (f"\non {rec} records" if m == "chattering" else
+                              "\nmean over the seeds that settled" if m == "tracking_time" else ""), fontsize=9)
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=7)
-    fig.suptitle(f"Sampled-data {res['scenario']} ({res['t_end']:g} s, {res['integrator']} at dt = {res['dt']:g} s): "
-                 f"mean over {res['samples']} seeds (root seed {res['seed']})", fontsize=10)
+    legend = axes[-1]
+    legend.axis("off")
+    handles, labels = axes[0].get_legend_handles_labels()
+    extra = [(h, lab) for h, lab in zip(*axes[2].get_legend_handles_labels(), strict=True) if lab not in labels]
+    handles, labels = handles + [h for h, _ in extra], labels + [lab for _, lab in extra]
+    legend.legend(handles, labels, loc="upper left", fontsize=9, frameon=False)
+    failed = sum(r["failed"] for r in res["table"])
+    legend.text(0.0, 0.5, f"{res['scenario']}, {res['t_end']:g} s, {res['integrator']} at dt = {res['dt']:g} s\n"
+                f"records every {rec}\nmean over {res['samples']} seeds (root seed {res['seed']})\n"
+                f"diverged samples: {failed}", transform=legend.transAxes, fontsize=8.5, va="top")
+    fig.suptitle(f"Sampled-data control of {res['scenario']}: the controller period against the continuous loop",
+                 fontsize=11)
     return fig
