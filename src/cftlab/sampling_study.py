@@ -141,7 +141,8 @@ def sampling_study(sc: Any, periods: Sequence[float] = (1e-4, 2e-4, 5e-4, 1e-3, 
     -------
     dict
         ``scenario``, ``periods`` (s), ``delay``, ``samples``, ``seed``, ``seeds`` (per sample), ``t_end``,
-        ``dt``, ``scenario_dt``, ``integrator``, ``after``, ``table`` (one row per (period, delay): ``period_ms``
+        ``dt``, ``scenario_dt``, ``integrator``, ``record_every``, ``saturation`` (``actuator.saturation``, None:
+        none), ``after``, ``table`` (one row per (period, delay): ``period_ms``
         (0: continuous), ``delay``, ``samples``, ``failed``, the means of :data:`METRICS` over the samples that
         did not diverge, ``settled`` (samples within ±0.1 at the end)), ``sweeps``.
     """
@@ -204,6 +205,7 @@ def sampling_study(sc: Any, periods: Sequence[float] = (1e-4, 2e-4, 5e-4, 1e-3, 
     res = {"scenario": sc.name, "periods": ps, "delay": bool(delay), "samples": samples, "seed": seed,
            "seeds": seeds, "t_end": float(simcfg["t_end"]), "dt": dt, "scenario_dt": sc_dt,
            "integrator": simcfg["integrator"], "record_every": float(simcfg["record_every"]),
+           "saturation": raw.get("actuator", {}).get("saturation"),
            "after": min(AFTER, 0.5 * float(simcfg["t_end"])), "table": table,
            "sweeps": {k: {kk: v[kk] for kk in ("total", "ok", "failed", "computed", "skipped")}
                       for k, v in stats.items()}}
@@ -271,7 +273,8 @@ def plot_sampling(res: dict[str, Any]):
     failed = sum(r["failed"] for r in res["table"])
     legend.text(0.0, 0.5, f"{res['scenario']}, {res['t_end']:g} s, {res['integrator']} at dt = {res['dt']:g} s\n"
                 f"records every {rec}\nmean over {res['samples']} seeds (root seed {res['seed']})\n"
-                f"diverged samples: {failed}", transform=legend.transAxes, fontsize=8.5, va="top")
+                + (f"actuator.saturation = {res['saturation']}\n" if res.get("saturation") is not None else "")
+                + f"diverged samples: {failed}", transform=legend.transAxes, fontsize=8.5, va="top")
     fig.suptitle(f"Sampled-data control of {res['scenario']}: the controller period against the continuous loop",
                  fontsize=11)
     return fig
