@@ -68,8 +68,12 @@ def _paper_text(plugins: str, kind: str) -> str:
     data = cft.load_scenario("paper").to_dict()
     data["plugins"] = tomllib.loads(f"p = {plugins}")["p"]
     if kind != "hfna":
-        hfna = {k: v for k, v in data["controller"].items() if k != "kind"}
-        data["controller"] = {"kind": kind, "hfna": hfna}
+        from cftlab.config.schema import ControllerBase
+
+        generic = set(ControllerBase.model_fields)   # kind, and what every controller has (period, delay)
+        hfna = {k: v for k, v in data["controller"].items() if k not in generic}
+        data["controller"] = {**{k: v for k, v in data["controller"].items() if k in generic}, "kind": kind,
+                              "hfna": hfna}
     return tomli_w.dumps(data)
 
 

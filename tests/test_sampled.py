@@ -28,8 +28,8 @@ def _raw(t_end: float, **over: object) -> dict:
 
 
 @pytest.mark.parametrize("t_end, over", [
-    # the paper's boundary layer has modes near -1e5 1/s: a hold of 0.2 ms makes its loop chatter, which
-    # amplifies round-off; 0.01 s keeps the two implementations' round-off below the tolerance
+    # a hold of 0.2 ms over the transient (its modes reach |lambda| ~ 1.3e4 1/s, 2/|lambda| ~ 0.15 ms) chatters
+    # and amplifies round-off; 0.01 s keeps the two implementations' round-off below the tolerance
     (0.01, {"controller.period": 2e-4}),
     (0.05, {"controller.period": 5e-4, "controller.delay": True, "observer.period": 2e-4,
             "sensors.resolution": 1e-3, "sensors.velocity": "difference"}),

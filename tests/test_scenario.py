@@ -80,7 +80,8 @@ def test_invalid_scenarios_name_the_key(override, pattern):
 
 
 def test_unknown_packaged_name_and_missing_file(tmp_path):
-    with pytest.raises(ScenarioError, match="no packaged scenario of that name .*packaged: panda, panda-mujoco, paper, "):
+    with pytest.raises(ScenarioError,
+                       match="no packaged scenario of that name .*packaged: panda, panda-mujoco, paper, "):
         cft.load_scenario("nosuch")
     with pytest.raises(ScenarioError, match="does not exist"):
         cft.load_scenario(tmp_path / "x.toml")

@@ -74,6 +74,8 @@ def _summary_table(summary: dict[str, Any], title: str, controller: str | None =
     force = {"rad": "N·m", "m": "N"}.get(u, "N·m, N")
     rows = [
         ("controller", "controller_kind", ""),
+        ("  control", "control", ""),
+        ("true plant", "plant", ""),
         ("observer settled (max|x~|,|v~|,|a~| < tol)", "observer_time", "s"),
         ("  position estimate |x~| < tol", "observer_time_x", "s"),
         ("  velocity estimate |v~| < tol", "observer_time_v", "s"),
@@ -752,6 +754,8 @@ def check(scenario: ScenarioArg = "paper", set_: SetOpt = None,
         t.add_row("references and initial range within the joint limits",
                   "ok" if not viol else "[bold yellow]no[/]: " + "; ".join(viol))
     t.add_row("robots: M(q) positive definite (at q = 0 and the initial draw)", mass_note)
+    t.add_row("control", model.sampling.describe() + ("" if model.external is None
+                                                        else f"; true plant: {model.external.describe()}"))
     t.add_row("integration", f"{sc.simulation.integrator}, dt = {sc.simulation.dt:g} s, "
               f"t_end = {sc.simulation.t_end:g} s, record every {sc.simulation.record_every:g} s")
     if lost:   # the title does not say "valid" for a run whose graph loses its assumptions on an interval

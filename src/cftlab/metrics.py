@@ -67,6 +67,8 @@ def summary(ds: xr.Dataset, observer_tol: float = 1e-2, band: float = 0.1, fine_
         "tracking_time_fine": tracking_time(ds, fine_band),
         "tracking_band_fine": fine_band,
         "final_time": float(t[-1]),
+        "control": str(ds.attrs.get("sampling", "continuous")),   # the controller's rate (docs/model.md §13)
+        "plant": str(ds.attrs.get("plant", "cftlab")),            # the true plant: cftlab's or MuJoCo's
         "final_max_abs_e": float(np.abs(ds["e"].isel(time=-1)).max()),
         "final_max_abs_ed": float(np.abs(ds["ed"].isel(time=-1)).max()),
         "final_max_abs_xtilde": float(np.abs(ds["xtilde"].isel(time=-1)).max()),
