@@ -277,27 +277,15 @@ def obs_rhs(ts, X, DX, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, of
 
 # ------------------------------------------------------------------------------------------------ the local layer
 @inline
-def measure_robot(b, i, iQ, YL, lq, lqd, lc, noisy, sample, PE, PS, qm, qdm):
-    """Robot i's measured q, qd into qm, qdm (docs/model.md §13): its state, with sensor-noise events the noisy
-    values; at a controller sample, q quantised to the encoders' resolution and, with ``sensors.velocity =
-    "difference"``, qd the backward difference of the quantised positions over the period."""
-    for k in range(D):
-        qm[k] = YL[lq + iQ * D + k]
-        qdm[k] = YL[lqd + iQ * D + k]
-    if EVENTS and noisy:
-        for k in range(D):
-            qm[k] = PE.qm[b, i, k]
-            qdm[k] = PE.qm[b, i, D + k]
-    if CTRL_SAMPLED:
-        if sample:
-            for k in range(D):
-                res = PS.res[k]
-                if res > 0.0:
-                    qm[k] = res * math.floor(qm[k] / res + 0.5)
-            if PS.diff:
-                qp = lc + iQ * NC + OQP
-                for k in range(D):
-                    qdm[k] = (qm[k] - YL[qp + k]) / PS.period
+def sampled_measurement(qm, qdm, q_prev, res, PS):
+    """One joint's measurement at a controller sample (docs/model.md §13): the position quantised to the
+    encoder's resolution ``res`` (0: exact) and, with ``sensors.velocity = "difference"``, the velocity as the
+    backward difference of the quantised positions over the period (``q_prev``: the last sample's)."""
+    if res > 0.0:
+        qm = res * math.floor(qm / res + 0.5)
+    if PS.diff:
+        qdm = (qm - q_prev) / PS.period
+    return qm, qdm
 
 
 @stage
@@ -318,8 +306,8 @@ def local_stage(b, i0, nb, iq0, ts, YL, lq, lqd, lc, DL, Y, G, dist, wsig, SG, o
     controller's state does not move."""
     q = stack_array(D, 0)
     qd = stack_array(D, 0)
-    qm = stack_array(D, 0)
-    qdm = stack_array(D, 0)
+    qn = stack_array(D, 0)
+    qdn = stack_array(D, 0)
     xh = stack_array(D, 0)
     vh = stack_array(D, 0)
     ah = stack_array(D, 0)
@@ -372,10 +360,17 @@ def local_stage(b, i0, nb, iq0, ts, YL, lq, lqd, lc, DL, Y, G, dist, wsig, SG, o
             for l_ in range(nl):
                 ii = i0 + j0 + l_
                 jq = ii - iq0
-                measure_robot(b, ii, jq, YL, lq, lqd, lc, noisy, sample, PE, PS, qm, qdm)
                 for k in range(D):
-                    EB[l_ * D + k] = qm[k] - off[ii, k] - Y[oxi + ii * 3 * D + k]
-                    EDB[l_ * D + k] = qdm[k] - Y[oxi + ii * 3 * D + D + k]
+                    qmk = YL[lq + jq * D + k]
+                    qdmk = YL[lqd + jq * D + k]
+                    if EVENTS and noisy:
+                        qmk = PE.qm[b, ii, k]
+                        qdmk = PE.qm[b, ii, D + k]
+                    if CTRL_SAMPLED:
+                        if sample:
+                            qmk, qdmk = sampled_measurement(qmk, qdmk, YL[lc + jq * NC + OQP + k], PS.res[k], PS)
+                    EB[l_ * D + k] = qmk - off[ii, k] - Y[oxi + ii * 3 * D + k]
+                    EDB[l_ * D + k] = qdmk - Y[oxi + ii * 3 * D + D + k]
             ctrl_lanes(PC, EB, EDB, PB, nl * D)
         if NFT > 0 and plant:
             true_features(YL, lq + (i0 + j0 - iq0) * D, nl, FB)
@@ -388,7 +383,20 @@ def local_stage(b, i0, nb, iq0, ts, YL, lq, lqd, lc, DL, Y, G, dist, wsig, SG, o
             for k in range(D):
                 q[k] = YL[lq + iQ * D + k]
                 qd[k] = YL[lqd + iQ * D + k]
-            measure_robot(b, i, iQ, YL, lq, lqd, lc, noisy, sample, PE, PS, qm, qdm)
+            qm = q
+            qdm = qd
+            if EVENTS and noisy:   # the measured q, qd
+                for k in range(D):
+                    qn[k] = PE.qm[b, i, k]
+                    qdn[k] = PE.qm[b, i, D + k]
+                qm = qn
+                qdm = qdn
+            if CTRL_SAMPLED:
+                if sample:
+                    for k in range(D):
+                        qn[k], qdn[k] = sampled_measurement(qm[k], qdm[k], YL[cb + OQP + k], PS.res[k], PS)
+                    qm = qn
+                    qdm = qdn
             for k in range(D):
                 xh[k] = Y[bx + k]
                 vh[k] = Y[bx + D + k]

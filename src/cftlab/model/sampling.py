@@ -18,7 +18,7 @@ Sensors (``[sensors]``): at a controller sample each joint's position is quantis
 velocity is the backward difference :math:`(q_m(t_k)-q_m(t_{k-1}))/T_c` of the quantised positions (zero at
 the first sample), otherwise the plant's :math:`\dot q` (a tachometer).
 
-The laws that read these parameters are the loop's (``measure_robot``, ``hold_outputs`` and the observer's
+The laws that read these parameters are the loop's (``sampled_measurement``, ``hold_outputs`` and the observer's
 samples in :mod:`cftlab.engine.loop`); this module holds the configuration, its rules, the state it adds (the
 hold blocks) and the parameters the loop receives.
 """
