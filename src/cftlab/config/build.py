@@ -156,7 +156,8 @@ def build_system(sc: Any, check_graph: bool = True) -> Any:
     ctrl = _part("controller", lambda: spec.build(c, sub, N, d))
     dist = _part("disturbance", lambda: Disturbance(sc.disturbance, dof=d))
     s = sc.simulation
-    record = {"Khat": "full" if s.record_khat else "norm"}
+    # the controller's record modes; simulation.record_khat = true records its "norm" blocks (HFNA's K_hat) in full
+    record = {k: "full" if s.record_khat else m for k, m in getattr(ctrl, "record_modes", {}).items()}
     events = None
     if sc.events:
         from ..model.events import EventSet

@@ -131,13 +131,6 @@ class StateLayout:
             p += int(np.prod(shp, dtype=int))
         self.n_rec = p
 
-    @property
-    def n_neurons(self) -> int:
-        for b in self.ctrl_blocks:
-            if b.name == "Khat":
-                return b.shape[0]
-        return 0
-
     def unpack(self, x: Arr) -> dict[str, Arr]:
         """Views of every block, shape ``(..., N, *block_shape)``; ``xhat``, ``vhat``, ``ahat`` too."""
         lead = x.shape[:-1]
@@ -227,7 +220,8 @@ class System:
     damping : float, optional
         RKC's damping epsilon for an ``rkcS`` integrator (default 2/13).
     record : dict, optional
-        ``{block: "full" | "norm"}`` for the controller blocks (default: ``Khat`` as its Frobenius norm).
+        ``{block: "full" | "norm"}`` for the controller blocks (default: the controller's ``record_modes``; a
+        block it does not name is recorded in full).
     """
 
     def __init__(self, topology: Any, leaders: Any, plant: Any, nominal: Any, offsets: Arr, observer: Any,
@@ -269,7 +263,7 @@ class System:
             raise ConfigError(f"simulation.damping {exc}") from None
         self.tableau: Any = (LINEARLY_IMPLICIT[integrator] if self.implicit else
                              ADAPTIVE[integrator] if fixed is None else fixed)
-        rec = {"Khat": "norm"} if record is None else record
+        rec = dict(getattr(controller, "record_modes", {})) if record is None else dict(record)
         from ..model.sampling import Sampling
 
         self.sampling = sampling if sampling is not None else Sampling(dof=d)

@@ -260,6 +260,9 @@ class HFNAController(Part):
         "tau2": Recorded("equivalent part of the torque on the nominal model, tau_i2, eq. (6)", "force"),
         "eps": Recorded("RBF approximation error eps_i = F_i - K_hat_i^T phi_i (Fig. 10)", "force"),
     }
+    # how its blocks are recorded by default: K_hat (m x d per robot) as its Frobenius norm; simulation.record_khat
+    # = true records every "norm" block in full
+    record_modes: ClassVar[dict[str, str]] = {"Khat": "norm"}
     state: ClassVar[dict[str, Recorded]] = {
         "Khat": Recorded("RBF weights K_hat_i, eq. (6)", "force", ("neuron", "axis")),
         "Khat_norm": Recorded("Frobenius norm of the RBF weights K_hat (simulation.record_khat = true records K_hat "
