@@ -71,3 +71,19 @@ def test_a_declaration_names_only_the_controllers_signals():
     with pytest.raises(ConfigError, match=r"^controller Bad: signals names 'tau'; expected some of s, tau1, tau2, "
                                           r"eps"):
         recorded_signals(Bad)
+
+
+def test_record_modes_norm_by_default_and_full_on_request():
+    """HFNA declares record_modes = {"Khat": "norm"}: a run records Khat_norm; simulation.record_khat = true
+    records K_hat itself (neuron x axis), whose Frobenius norm is the default run's Khat_norm (float32)."""
+    import numpy as np
+
+    import cftlab as cft
+
+    base = ["simulation.t_end=0.05", "simulation.record_every=0.01"]
+    norm = cft.simulate(cft.load_scenario("paper", base), progress=False).ds
+    full = cft.simulate(cft.load_scenario("paper", [*base, "simulation.record_khat=true"]), progress=False).ds
+    assert "Khat_norm" in norm and "Khat" not in norm
+    assert full["Khat"].dims == ("time", "robot", "neuron", "axis") and "Khat_norm" not in full
+    fro = np.sqrt((full["Khat"].values.astype(float) ** 2).sum(axis=(2, 3)))
+    np.testing.assert_allclose(fro, norm["Khat_norm"].values, rtol=1e-6, atol=1e-7)
