@@ -394,3 +394,10 @@ def test_a_law_is_checked_when_it_is_registered():
         with pytest.raises(ConfigError, match=r"^controller 'fh-bad': " + pattern if fn is not short else pattern):
             cft.register_controller("fh-bad", _controller_with(fn))
         assert "fh-bad" not in cft.registry.CONTROLLERS
+
+
+def test_python_dash_m_runs_the_command_line():
+    """``python -m cftlab`` is the ``cftlab`` script (src/cftlab/__main__.py)."""
+    r = subprocess.run([sys.executable, "-m", "cftlab", "scenarios"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "panda-mujoco:" in r.stdout and "paper:" in r.stdout

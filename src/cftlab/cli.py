@@ -25,9 +25,15 @@ SetOpt = Annotated[list[str] | None, typer.Option("--set", help="Override a scen
 
 
 def _console(stderr: bool = False):
+    import os
+    import sys
+
     from rich.console import Console
 
-    return Console(stderr=stderr, highlight=False)
+    stream = sys.stderr if stderr else sys.stdout
+    # a log or a pipe is not 80 columns wide: the study tables would be cut; COLUMNS still decides when set
+    wide = not getattr(stream, "isatty", lambda: False)() and "COLUMNS" not in os.environ
+    return Console(stderr=stderr, highlight=False, width=160 if wide else None)
 
 
 def _fail(msg: str, code: int = 2) -> None:
