@@ -65,6 +65,7 @@ nav:
       - A sweep on a Dask cluster: tutorials/08_sweep_dask.md
       - A URDF arm: tutorials/09_urdf_arm.md
       - The fixed-time and learning studies: tutorials/10_studies.md
+      - A digital controller, and MuJoCo as the plant: tutorials/11_digital_mujoco.md
   - How-to guides:
       - howto/index.md
       - URDF arms: howto/urdf.md
