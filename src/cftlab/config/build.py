@@ -170,7 +170,8 @@ def build_system(sc: Any, check_graph: bool = True) -> Any:
     act = _part("actuator", lambda: Actuator(sc.actuator, dof=d, effort=getattr(getattr(plant, "tree", None),
                                                                                "effort", None),
                                                  robot=sc.robots.model))
-    sampling = Sampling(sc.controller.period, sc.controller.delay, sc.observer.period, sc.sensors, d)
+    sampling = _part("", lambda: Sampling(sc.controller.period, sc.controller.delay, sc.observer.period, sc.sensors,
+                                          d))
     system = System(topo, leaders, plant, nominal, np.asarray(sc.formation.offsets, float),
                     FixedTimeObserver(sc.observer), ctrl, act, dist, s.integrator, record, events,
                     damping=s.damping, sampling=sampling)

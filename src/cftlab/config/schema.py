@@ -559,16 +559,21 @@ class ScenarioBase(Config):
         if not s.adaptive and s.record_every < s.dt * (1 - 1e-9):
             return [("simulation.record_every", f"= {s.record_every}: expected >= dt = {s.dt}")]
         c = self.controller  # type: ignore[attr-defined]
+        from ..model.sampling import Sampling, whole_steps
+
         for key, period in (("controller.period", c.period), ("observer.period", self.observer.period)):
             if period is None:
                 continue
             if s.adaptive:
                 return [(key, f"= {period:g}: a sampled layer needs a fixed-step integrator (its samples fall on "
                          f"steps); simulation.integrator = {s.integrator!r} adapts its step")]
-            k = round(period / s.dt)
-            if k < 1 or abs(k * s.dt - period) > 1e-9 * period:
+            if whole_steps(period, s.dt) is None:
                 return [(key, f"= {period:g}: expected a whole multiple of simulation.dt = {s.dt:g} (the samples "
                          "fall on steps)")]
+        try:   # the sampling's own rules (delay and encoders need a period; one or d resolutions)
+            Sampling(c.period, c.delay, self.observer.period, self.sensors, d)
+        except RuleError as exc:
+            return [(exc.key, exc.message)]
         if getattr(self.robots.nominal, "model", None) is not None:  # type: ignore[attr-defined]
             return [("robots.nominal.model", f"= {self.robots.nominal.model!r}: the controller's model is "  # type: ignore[attr-defined]
                      "cftlab's own (only robots.true can be simulated by MuJoCo)")]
@@ -581,23 +586,11 @@ class ScenarioBase(Config):
                          "inside cftlab's plant)")]
             ts = (self.robots.true.mujoco.timestep if self.robots.true.mujoco is not None  # type: ignore[attr-defined]
                   else 1e-3)
-            k = round(s.dt / ts)
-            if k < 1 or abs(k * ts - s.dt) > 1e-9 * s.dt:
+            if whole_steps(s.dt, ts) is None:
                 return [("robots.true.mujoco.timestep", f"= {ts:g}: expected a divisor of simulation.dt = {s.dt:g} "
                          "(MuJoCo steps a whole number of times per step of the engine)")]
         elif getattr(self.robots.true, "mujoco", None) is not None:  # type: ignore[attr-defined]
             return [("robots.true.mujoco", "is given but robots.true.model is not 'mujoco'")]
-        sen = self.sensors
-        if c.period is None:
-            if c.delay:
-                return [("controller.delay", "= true: a computation delay needs a sampled controller "
-                         "(controller.period)")]
-            if sen.resolution is not None or sen.velocity != "exact":
-                return [("sensors", "encoders are read at the controller's samples: set controller.period (a "
-                         "continuous controller sees the exact state)")]
-        if isinstance(sen.resolution, list) and len(sen.resolution) not in (1, d):
-            return [("sensors.resolution", f"= {sen.resolution}: expected one value or d = {d} values (one per "
-                     "joint)")]
         if s.record_every > s.t_end * (1 + 1e-9):
             return [("simulation.record_every", f"= {s.record_every}: expected <= t_end = {s.t_end} (otherwise only "
                      "t = 0 is recorded)")]

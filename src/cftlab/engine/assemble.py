@@ -334,7 +334,7 @@ class System:
             "TRUE_HAS_BIAS": self.plant.has_bias_law(), "NOM_HAS_BIAS": self.nominal.has_bias_law(),
             "NOM_GRAVITY": "g" in wants,
             "EVENTS": events, "PROJECTS": self.has_projection,
-            "CTRL_SAMPLED": smp.controller, "OBS_SAMPLED": smp.observer,
+            "CTRL_SAMPLED": smp.controller, "OBS_SAMPLED": smp.observer, "quantise": smp.law,
             "NC0": nc0, "NC01": max(nc0, 1), "OHOLD": nc0, "OPEND": nc0 + 4 * d, "OQP": nc0 + 8 * d,
             "REC_TAB": np.array(rec, dtype=np.int64).reshape(-1, 4),
             "leaders_at": sequence(self.leaders.laws()),
@@ -904,18 +904,19 @@ class System:
         GS, DS = np.zeros((kc, S, K, 3, d)), np.zeros((kc, S, d))
         DZ, SG, G, dist = np.zeros(X.shape[1]), np.zeros((N, len(SIGNALS), d)), np.zeros((K, 3, d)), np.zeros(d)
         PSI, TB, PSB = np.zeros((N, d)), np.zeros(N * d), np.zeros(N * d)
-        jf, je, jt = SIGNALS.index("F"), SIGNALS.index("eps"), SIGNALS.index("tau")
+        jf, je = SIGNALS.index("F"), SIGNALS.index("eps")
         r0 = -(-k0 // stride)
         sub = self.external.steps_per(h)
 
         def record(r: int, b: int, t: float, x: Arr, plant: Any, applied: Arr) -> None:
             k.eval_robots(0, N, t, x, DZ, SG, True, G, dist, *consts)
-            # the lumped uncertainty with the external plant's acceleration (the loop's used cftlab's plant)
-            q, qd = x[lay.oq:lay.oqd].reshape(N, d), x[lay.oqd:lay.oxi].reshape(N, d)
-            F = (np.einsum("nij,nj->ni", self.nominal.inertia(q), plant.acceleration(applied))
-                 + self.nominal.bias(q, qd) - SG[:, jt])
-            net = SG[:, jf] - SG[:, je]
-            SG[:, jf], SG[:, je] = F, F - net
+            # the loop's F = M0 qdd + h0 - tau used cftlab's plant's qdd (DZ's qd rows): moved to the external
+            # plant's acceleration by M0 (its difference); eps = F - net moves with it
+            q = x[lay.oq:lay.oqd].reshape(N, d)
+            dF = np.einsum("nij,nj->ni", self.nominal.inertia(q),
+                           plant.acceleration(applied) - DZ[lay.oqd:lay.oxi].reshape(N, d))
+            SG[:, jf] += dF
+            SG[:, je] += dF
             k.record_one(r, b, x, SG, G, REC, RSIG, RLEAD, N, lay.oq, lay.oqd, lay.oxi, lay.oc, K)
 
         for b in range(X.shape[0]):

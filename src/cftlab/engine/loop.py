@@ -84,6 +84,7 @@ leaders_at = dist_law = obs_law = ctrl_law = ctrl_lanes = ctrl_project = act_law
 true_mass = true_bias = true_coriolis = true_gravity = true_solve = true_features = unbound
 nom_mass = nom_bias = nom_coriolis = nom_gravity = nom_features = unbound
 interval_at = measure = actuate_fault = gather = remember = deliver = step_rejected = step_accepted = unbound
+quantise = unbound   # the encoder's law (cftlab.model.sampling.quantise)
 
 
 # ------------------------------------------------------------------------------------------------ the models' terms
@@ -281,8 +282,7 @@ def sampled_measurement(qm, qdm, q_prev, res, PS):
     """One joint's measurement at a controller sample (docs/model.md §13): the position quantised to the
     encoder's resolution ``res`` (0: exact) and, with ``sensors.velocity = "difference"``, the velocity as the
     backward difference of the quantised positions over the period (``q_prev``: the last sample's)."""
-    if res > 0.0:
-        qm = res * math.floor(qm / res + 0.5)
+    qm = quantise(qm, res)
     if PS.diff:
         qdm = (qm - q_prev) / PS.period
     return qm, qdm

@@ -18,23 +18,25 @@ Sensors (``[sensors]``): at a controller sample each joint's position is quantis
 velocity is the backward difference :math:`(q_m(t_k)-q_m(t_{k-1}))/T_c` of the quantised positions (zero at
 the first sample), otherwise the plant's :math:`\dot q` (a tachometer).
 
-The laws that read these parameters are the loop's (``sampled_measurement``, ``hold_outputs`` and the observer's
-samples in :mod:`cftlab.engine.loop`); this module holds the configuration, its rules, the state it adds (the
-hold blocks) and the parameters the loop receives.
+This module holds the configuration, its rules (checked here only: the scenario's cross-table check builds a
+:class:`Sampling`), the encoder's law :func:`quantise`, the state the loop adds (the hold blocks) and the
+parameters the loop receives; the loop's own pieces are ``sampled_measurement``, ``hold_outputs`` and the
+observer's samples in :mod:`cftlab.engine.loop`.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field
 
-from ..engine.part import Config
-from ..errors import ConfigError
+from ..engine.part import Config, law
+from ..errors import RuleError
 
-__all__ = ["Sampling", "SamplingParams", "SensorsConfig"]
+__all__ = ["Sampling", "SamplingParams", "SensorsConfig", "quantise", "whole_steps"]
 
 PosFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 
@@ -62,13 +64,26 @@ class SamplingParams(NamedTuple):
     diff: bool
 
 
+@law
+def quantise(q, res):
+    r"""One joint's position as its encoder reads it, :math:`\Delta\lfloor q/\Delta+1/2\rceil` (``res`` = Δ;
+    0: exact)."""
+    return res * math.floor(q / res + 0.5) if res > 0.0 else q
+
+
+def whole_steps(span: float, step: float) -> int | None:
+    """``span`` in whole steps of ``step`` (at least one, within 1e-9 relative), or None when it is not."""
+    k = round(span / step)
+    return int(k) if k >= 1 and abs(k * step - span) <= 1e-9 * span else None
+
+
 def _steps(what: str, period: float, h: float) -> int:
     """The period in whole steps of h (a one-line error otherwise)."""
-    k = round(period / h)
-    if k < 1 or abs(k * h - period) > 1e-9 * period:
-        raise ConfigError(f"{what} = {period:g}: expected a whole multiple of the integrator's step "
-                          f"simulation.dt = {h:g} (the samples fall on steps)")
-    return int(k)
+    k = whole_steps(period, h)
+    if k is None:
+        raise RuleError(what, f"= {period:g}: expected a whole multiple of simulation.dt = {h:g} (the samples fall "
+                        "on steps)")
+    return k
 
 
 class Sampling:
@@ -93,18 +108,20 @@ class Sampling:
         self.dof = int(dof)
         res = self.sensors.resolution
         r = np.zeros(self.dof) if res is None else np.broadcast_to(np.asarray(res, float), (self.dof,)).copy() \
-            if np.ndim(res) == 0 or len(res) == self.dof else None
-        if r is None:
-            raise ConfigError(f"sensors.resolution = {res}: expected one value or d = {self.dof} values (one per "
-                              "joint)")
-        self.resolution = r
+            if np.ndim(res) == 0 or len(res) in (1, self.dof) else None
         if period is None:
             if delay:
-                raise ConfigError("controller.delay = true: a computation delay needs a sampled controller "
-                                  "(controller.period)")
+                raise RuleError("controller.delay", "= true: a computation delay needs a sampled controller "
+                                "(controller.period)")
             if res is not None or self.sensors.velocity != "exact":
-                raise ConfigError("sensors: encoders are read at the controller's samples; set controller.period "
-                                  "(a continuous controller sees the exact state)")
+                raise RuleError("sensors", "encoders are read at the controller's samples: set controller.period "
+                                "(a continuous controller sees the exact state)")
+        if r is None:
+            raise RuleError("sensors.resolution", f"= {res}: expected one value or d = {self.dof} values (one per "
+                            "joint)")
+        self.resolution = r
+
+    law = staticmethod(quantise)   # the encoder's law, as the loop binds it
 
     @property
     def controller(self) -> bool:
@@ -133,9 +150,9 @@ class Sampling:
         return (("hold", (4, dof)), ("pending", (4, dof)), ("q_sampled", (dof,)))
 
     def quantise(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``q`` quantised to the resolution (the loop's rule, for the initial state)."""
-        r = self.resolution
-        return np.where(r > 0, r * np.floor(q / np.where(r > 0, r, 1.0) + 0.5), q)
+        """``q`` (..., d) as the encoders read it (the law :func:`quantise`, for the initial state)."""
+        law = np.vectorize(getattr(quantise, "py_func", quantise), otypes=[float])   # plain Python under DISABLE_JIT
+        return law(np.asarray(q, float), self.resolution)
 
     def params(self, h: float | None) -> SamplingParams:
         """The loop's parameters for steps of ``h`` (None: an evaluation, which does not sample)."""

@@ -570,12 +570,14 @@ class MujocoPlant:
 
     def steps_per(self, h: float) -> int:
         """MuJoCo steps per engine step h (a one-line error unless h is a whole multiple of the timestep)."""
+        from ..model.sampling import whole_steps
+
         ts = self.cfg.timestep
-        k = round(h / ts)
-        if k < 1 or abs(k * ts - h) > 1e-9 * h:
+        k = whole_steps(h, ts)
+        if k is None:
             raise RuleError("robots.true.mujoco.timestep", f"= {ts:g}: expected a divisor of simulation.dt = {h:g} "
                             "(MuJoCo steps a whole number of times per step of the engine)")
-        return int(k)
+        return k
 
     def describe(self) -> str:
         c = self.cfg
