@@ -53,12 +53,29 @@ LOCAL_BLOCK = 32   # robots per block of the layered step loop (a multiple of LA
 _LOOP_FILES = ("engine/loop.py", "engine/compose.py")
 
 
+def _first_complaint(lines: list[str]) -> str:
+    """The first line of numba's message that is not a pipeline heading ("Failed in nopython mode ...")."""
+    for ln in lines:
+        t = re.sub(r"^\w*Error: ", "", ln.strip())
+        if t and not t.startswith("Failed in"):
+            return t
+    return ""
+
+
 def _compile_message(exc: Exception) -> str:
     """One line from a numba error raised while a kernel compiles: the first user source line it names (not
     numba's, not the loop's) and numba's first specific complaint (numba's terminal colours removed)."""
     text = re.sub(r"\x1b\[[0-9;]*m", "", str(exc))
     lines = text.splitlines()
-    what = next((ln.strip() for ln in lines if ln.strip() and not ln.strip().startswith("Failed in")), "").rstrip(":")
+    what = _first_complaint(lines)
+    if "<intrinsic call>" in what:   # raised inside a far call (engine/farcall.py): the callee's own complaint
+        for j, ln in enumerate(lines):
+            if "Rejected as the implementation raised a specific error" in ln:
+                inner = _first_complaint(lines[j + 1:])
+                if inner and "<intrinsic call>" not in inner:
+                    what = inner
+                    break
+    what = what.rstrip(":")
     where = ""
     for j, ln in enumerate(lines):
         m = re.match(r'\s*File "([^"]+)", line (\d+):', ln)

@@ -8,6 +8,13 @@ compile-time constant: a branch on a flag that is off is pruned before anything 
 literal. No source text is generated, formatted or executed; under ``NUMBA_DISABLE_JIT=1`` the copies are the
 plain Python functions, with the module's file and lines, so a breakpoint in a law or in the loop stops there.
 
+Calls between compiled functions
+    An entry point or stage called from another compiled copy is called through a pointer
+    (:func:`cftlab.engine.farcall.far`), not linked into the caller: its machine code is made once, where numba
+    would optimise and emit it again inside every caller (the stage of the robots' laws in each loop). Laws are
+    compiled once each and inlined by LLVM (:mod:`cftlab.engine.inlining`); the small helpers marked
+    :func:`inline` are inlined by numba.
+
 The cache
     The key is :func:`cftlab.engine.codegen.code_digest` of every copy (their code and, transitively, every law,
     helper and constant they reach, user modules included). numba's cache entries of a configuration live in
@@ -29,7 +36,7 @@ from typing import Any
 __all__ = ["compose", "entry", "inline", "sequence", "stage", "unbound"]
 
 _MARK = "__cftlab_jit__"
-_OPTIONS = {"nogil": True, "error_model": "numpy"}
+_OPTIONS = {"nogil": True, "error_model": "numpy", "no_cfunc_wrapper": True}
 
 
 def entry(nrt: bool = True) -> Callable[[Any], Any]:
@@ -49,8 +56,9 @@ def inline(fn: Any) -> Any:
 
 def stage(fn: Any) -> Any:
     """Mark the robots' laws of one stage: compiled once per configuration (cached, without reference counting)
-    and called by every loop, so that no loop compiles the laws again."""
-    setattr(fn, _MARK, {**_OPTIONS, "cache": True, "_nrt": False})
+    and called by every loop, so that no loop compiles the laws again; called only from compiled code (no Python
+    wrapper)."""
+    setattr(fn, _MARK, {**_OPTIONS, "cache": True, "_nrt": False, "no_cpython_wrapper": True})
     return fn
 
 
@@ -109,6 +117,7 @@ def _install_locator() -> type:
     class ConfigLocator(_CacheLocator):   # type: ignore[misc]
         def __init__(self, path: str, stamp: str) -> None:
             self._path, self._stamp = path, stamp
+            self._py_file = path
 
         def ensure_cache_path(self) -> None:
             os.makedirs(self._path, exist_ok=True)
@@ -155,7 +164,7 @@ def compose(template: ModuleType, namespace: dict[str, Any], hint: str, label: s
     """
     import numba as nb
 
-    from . import codegen
+    from . import codegen, farcall, inlining
 
     unknown = sorted(set(namespace) - set(vars(template)))
     if unknown:
@@ -164,7 +173,9 @@ def compose(template: ModuleType, namespace: dict[str, Any], hint: str, label: s
     g0: dict[str, Any] = {**vars(template), **namespace}
     copies = _copies(funcs, g0)
     g0.update(copies)
-    key = codegen.code_digest({**copies, **{k: namespace[k] for k in sorted(namespace)}})[:20]
+    # the far calls and the LLVM inlining shape the machine code too: their code enters the key
+    key = codegen.code_digest({**copies, **{k: namespace[k] for k in sorted(namespace)}, "<far>": farcall.far,
+                               **{f"<inline {k}>": v for k, v in inlining.code_roots().items()}})[:20]
     full = f"{codegen._MODULE_PREFIX}{hint}_{key}"
     if full in codegen._LOADED:
         return codegen._LOADED[full]
@@ -178,14 +189,21 @@ def compose(template: ModuleType, namespace: dict[str, Any], hint: str, label: s
     g["__cache_dir__"] = str(d)   # where numba's entries of this configuration live
     mon.labels[full] = (label or hint, str(d))
     jit = not nb.config.DISABLE_JIT
+    gj = g
     if jit:
         _install_locator()
-    for name, c in _copies(funcs, g).items():
+        gj = dict(g)   # what the compiled copies see: an entry point called from compiled code is a far call
+        for name, fn in funcs.items():
+            if getattr(fn, _MARK).get("cache"):
+                gj[name] = farcall.far(full, name)
+    for name, c in _copies(funcs, gj).items():
         c.__module__ = full
         opts = getattr(funcs[name], _MARK)
         if opts.get("cache"):
             c.__cftlab_cache__ = (str(d), key)   # type: ignore[attr-defined]
         g[name] = nb.njit(**opts)(c) if jit else c
+        if gj is not g and not opts.get("cache"):
+            gj[name] = g[name]
     sys.modules[full] = module
     if jit:
         codegen._sign_dispatchers(module)

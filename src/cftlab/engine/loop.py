@@ -519,7 +519,7 @@ def hold_outputs(YL, cb, dcs, qm, tau1, tau2, s, nn, PS):
         YL[cb + OQP + k] = qm[k]
 
 
-@inline
+@stage
 def evaluate(b, lo, hi, ts, Y, DY, SG, wsig, G, dist, N, oq, oqd, oxi, oc, indptr, indices, ldata, bpin, cl, off,
              PL, PD, PO, PC, PA, PT, PN, PE, PS):
     """Robots lo..hi-1 of one sample at (ts, Y) (the events' tables of sample b): the leaders into G, the

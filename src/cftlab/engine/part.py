@@ -8,9 +8,9 @@ robot) lives in one file that holds
   NamedTuple by value, fields are read by name: ``P.sigma0``);
 * the state blocks it declares (:attr:`Part.blocks`, per robot);
 * its law: module-level functions decorated with :func:`law`, written in the subset of Python that numba
-  compiles. The engine (:mod:`cftlab.engine.assemble`) generates one kernel per configuration that calls
-  these laws; :func:`law` asks numba to inline them at the IR level, so the hot loop is one compiled
-  function with no calls (and no array reference counting) per robot.
+  compiles. The engine (:mod:`cftlab.engine.assemble`) composes one kernel per configuration that calls
+  these laws; :func:`law` compiles each once and has LLVM inline it where it is called
+  (:mod:`cftlab.engine.inlining`), so the hot loop has no calls (and no array reference counting) per robot.
 
 See ``docs/model.md`` for the equations and ``docs/howto/extending.md`` for the extension contract.
 """
@@ -23,23 +23,38 @@ from typing import Any, ClassVar
 import numba as nb
 from pydantic import BaseModel, ConfigDict
 
+from . import inlining
+
 __all__ = ["Config", "Part", "law"]
 
 
-def law(fn: Callable[..., Any] | None = None, *, inline: bool = True, nrt: bool = True) -> Any:
-    """Mark ``fn`` as a part law: a numba function inlined into the generated kernel.
+def law(fn: Callable[..., Any] | None = None, *, inline: bool | str = True, nrt: bool = True) -> Any:
+    """Mark ``fn`` as a part law: a numba function that the kernel calls.
 
-    ``error_model="numpy"``: a division by zero gives inf/nan (caught by the divergence check) instead
-    of raising inside compiled code. ``@law(inline=False)`` keeps a long law (a URDF arm's tree algorithms)
-    a separate compiled function, cached on disk, that the kernel calls: inlining it at every call site
-    multiplies compile time, while a call costs little next to the law's own work. Such a law runs with numba's
-    reference counting on, so, unlike an inlined law, it may allocate its own work arrays; with ``nrt=False`` it
-    runs without (it may not allocate), and a call then costs no atomic reference counts on its array arguments.
+    ``error_model="numpy"``: a division by zero gives inf/nan (caught by the divergence check) instead of raising
+    inside compiled code.
+
+    ``inline=True`` (the default): numba compiles the law once per signature and LLVM inlines it into every caller
+    (:mod:`cftlab.engine.inlining`), so a law costs the compile of one function however many sites
+    call it. A law that calls one of its arguments (a function passed in, such as ``trig`` in
+    :func:`cftlab.model.trig.lane_features`) is inlined by numba at the IR level instead (``inline="ir"``, chosen
+    automatically): a function passed to a compiled call would be a run-time address, which no cache can hold.
+    ``CFTLAB_INLINE=numba`` in the environment (read at import) inlines every law at the IR level, as the engine did
+    before: a cold compile about half again as long, a run up to a tenth faster (docs/design.md, Compile time).
+
+    ``inline=False`` keeps a long law (a URDF arm's tree algorithms) a separate compiled function, cached on disk,
+    that the kernel calls: a call costs little next to the law's own work. Such a law runs with numba's reference
+    counting on, so, unlike an inlined law, it may allocate its own work arrays; with ``nrt=False`` it runs without
+    (it may not allocate), and a call then costs no atomic reference counts on its array arguments.
     """
     if fn is None:
         return lambda f: law(f, inline=inline, nrt=nrt)
-    if inline:
-        return nb.njit(inline="always", nogil=True, error_model="numpy")(fn)
+    if inline == "ir" or (inline is True and (inlining.MODE == "numba" or inlining.calls_a_parameter(fn))):
+        return nb.njit(inline="always", nogil=True, error_model="numpy", no_cfunc_wrapper=True)(fn)
+    if inline is True:
+        return nb.njit(nogil=True, error_model="numpy", no_cfunc_wrapper=True, pipeline_class=inlining.LawCompiler)(fn)
+    if inline is not False:
+        raise ValueError(f"law(inline={inline!r}): expected True, False or 'ir'")
     # _nrt=True explicitly: numba compiles a callee with its caller's flags where the callee leaves one unset, and
     # the kernel loops run with _nrt=False; without it, a law compiled first from a loop (a fresh cache, e.g. a new
     # checkout) could not allocate its work arrays (the URDF arms' np.empty) and the kernel would not compile
