@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import inspect
 import io
 import os
 import pickle
@@ -91,11 +92,17 @@ def _usable_dir() -> Path:
 
 
 # ---------------------------------------------------------------------------------------------------- the key
+_MEANINGFUL_FLAGS = inspect.CO_VARARGS | inspect.CO_VARKEYWORDS | inspect.CO_GENERATOR | inspect.CO_COROUTINE | \
+    inspect.CO_ASYNC_GENERATOR | inspect.CO_ITERABLE_COROUTINE
+
+
 def _code_bytes(code: pytypes.CodeType, doc: str | None, out: list[bytes], refs: list[tuple[str, ...]]) -> None:
     """What of a code object changes compiled code: bytecode, names, constants (not the docstring, not lines)."""
     out.append(code.co_code)
+    # of the flags only those that change what the code means (varargs, generators): CPython may rewrite the others
+    # of a live code object (seen under cProfile: co_flags 0x1000003 became 0x2), which would move the key
     out.append(repr((code.co_names, code.co_varnames, code.co_freevars, code.co_argcount,
-                     code.co_kwonlyargcount, code.co_flags)).encode())
+                     code.co_kwonlyargcount, code.co_flags & _MEANINGFUL_FLAGS)).encode())
     refs.append(code.co_names)
     for i, c in enumerate(code.co_consts):
         if isinstance(c, pytypes.CodeType):
