@@ -117,7 +117,7 @@ def _install_locator() -> type:
     class ConfigLocator(_CacheLocator):   # type: ignore[misc]
         def __init__(self, path: str, stamp: str) -> None:
             self._path, self._stamp = path, stamp
-            self._py_file = path
+            self._py_file = path   # numba's warning for an entry it cannot cache names it
 
         def ensure_cache_path(self) -> None:
             os.makedirs(self._path, exist_ok=True)

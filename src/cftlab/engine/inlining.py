@@ -13,7 +13,7 @@ its module for linking carries the attribute (:func:`_linking_module`) and it is
 (:func:`_optimize_functions`, :func:`_optimize_final_module`), since its callers optimise it after inlining.
 
 The trade (benchmarks/results/compile/): a cold compile of ``paper`` takes about a third less time, and the loop
-runs up to a tenth slower than with every law inlined by numba, a difference we have not located (the laws are all
+runs 10–15 % slower than with every law inlined by numba, a difference we have not located (the laws are all
 inlined, the code differs in LLVM's choices). ``CFTLAB_INLINE=numba`` selects numba's inlining for a long run.
 """
 
@@ -71,7 +71,7 @@ def _linking_module(self: Any) -> Any:
 def _optimize_functions(self: Any, ll_module: Any) -> None:
     """numba's function passes, except on a marked library: its code is optimised once, inlined, in its callers
     (optimised alone first, a law's loops over a run-time count were vectorised before the caller's constant
-    count could unroll them, and the kernel ran up to a tenth slower)."""
+    count could unroll them, and the kernel ran no faster)."""
     if not getattr(self, _MARK, False):
         _numba_optimize_functions(self, ll_module)
 
