@@ -37,8 +37,11 @@ def _defined(dispatcher) -> list[str]:
 def test_each_entry_point_is_made_once_and_laws_are_inlined():
     k = _paper_kernel()
     stage = _defined(k.local_stage)
-    steps = _defined(k.local_steps_core)
+    steps = _defined(k._far_local_steps_core)   # the block loop as compiled code calls it: no Python wrapper
     serial = _defined(k.run_serial_core)
+    assert not any(n.startswith("_ZN7cpython") for n in steps)
+    # the entry points that only compiled code called in this run were not compiled for Python
+    assert not k.local_steps_core.overloads and not k.obs_steps.overloads
     # the stage is defined in its own library only: the loops call it through a pointer, they do not link it
     assert any("local_stage" in n for n in stage)
     for callers in (steps, serial):

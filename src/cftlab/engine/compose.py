@@ -36,6 +36,7 @@ from typing import Any
 __all__ = ["compose", "entry", "inline", "sequence", "stage", "unbound"]
 
 _MARK = "__cftlab_jit__"
+_FAR = "_far_"   # prefix of an entry point's copy that compiled code calls (without a Python wrapper)
 _OPTIONS = {"nogil": True, "error_model": "numpy", "no_cfunc_wrapper": True}
 
 
@@ -175,6 +176,7 @@ def compose(template: ModuleType, namespace: dict[str, Any], hint: str, label: s
     g0.update(copies)
     # the far calls and the LLVM inlining shape the machine code too: their code enters the key
     key = codegen.code_digest({**copies, **{k: namespace[k] for k in sorted(namespace)}, "<far>": farcall.far,
+                               "<compose>": compose,
                                **{f"<inline {k}>": v for k, v in inlining.code_roots().items()}})[:20]
     full = f"{codegen._MODULE_PREFIX}{hint}_{key}"
     if full in codegen._LOADED:
@@ -194,16 +196,27 @@ def compose(template: ModuleType, namespace: dict[str, Any], hint: str, label: s
         _install_locator()
         gj = dict(g)   # what the compiled copies see: an entry point called from compiled code is a far call
         for name, fn in funcs.items():
-            if getattr(fn, _MARK).get("cache"):
-                gj[name] = farcall.far(full, name)
+            opts = getattr(fn, _MARK)
+            if opts.get("cache"):
+                gj[name] = farcall.far(full, name if opts.get("no_cpython_wrapper") else _FAR + name)
     for name, c in _copies(funcs, gj).items():
         c.__module__ = full
         opts = getattr(funcs[name], _MARK)
         if opts.get("cache"):
             c.__cftlab_cache__ = (str(d), key)   # type: ignore[attr-defined]
         g[name] = nb.njit(**opts)(c) if jit else c
-        if gj is not g and not opts.get("cache"):
+        if gj is g:
+            continue
+        if not opts.get("cache"):
             gj[name] = g[name]
+        elif not opts.get("no_cpython_wrapper"):
+            # the entry point as compiled code calls it: its own copy (own cache index, by its qualified name)
+            # without the Python wrapper, whose unboxing of every NamedTuple field is most of a driver's LLVM
+            # code; compiled only if compiled code calls it, as the Python one only if Python does
+            f = _copies({name: funcs[name]}, gj)[name]
+            f.__module__, f.__qualname__ = full, _FAR + name
+            f.__cftlab_cache__ = (str(d), key)   # type: ignore[attr-defined]
+            g[_FAR + name] = nb.njit(**{**opts, "no_cpython_wrapper": True})(f)
     sys.modules[full] = module
     if jit:
         codegen._sign_dispatchers(module)
