@@ -12,9 +12,9 @@ library, and three methods of numba's ``CPUCodeLibrary``, wrapped once at import
 its module for linking carries the attribute (:func:`_linking_module`) and it is not optimised on its own
 (:func:`_optimize_functions`, :func:`_optimize_final_module`), since its callers optimise it after inlining.
 
-The trade (benchmarks/results/compile/): a cold compile of ``paper`` takes about a third less time, and the loop
-runs 10–15 % slower than with every law inlined by numba, a difference we have not located (the laws are all
-inlined, the code differs in LLVM's choices). ``CFTLAB_INLINE=numba`` selects numba's inlining for a long run.
+The trade, measured in docs/design.md ("What a kernel costs to compile"): a shorter cold compile, and a loop
+somewhat slower than with every law inlined by numba, for a reason not located. ``CFTLAB_INLINE=numba`` selects
+numba's inlining for a long run.
 """
 
 from __future__ import annotations
@@ -70,8 +70,7 @@ def _linking_module(self: Any) -> Any:
 
 def _optimize_functions(self: Any, ll_module: Any) -> None:
     """numba's function passes, except on a marked library: its code is optimised once, inlined, in its callers
-    (optimised alone first, a law's loops over a run-time count were vectorised before the caller's constant
-    count could unroll them, and the kernel ran no faster)."""
+    (optimising it alone first is work the callers redo)."""
     if not getattr(self, _MARK, False):
         _numba_optimize_functions(self, ll_module)
 

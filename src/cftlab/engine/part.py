@@ -40,8 +40,8 @@ def law(fn: Callable[..., Any] | None = None, *, inline: bool | str = True, nrt:
     :func:`cftlab.model.trig.lane_features`) is inlined by numba at the IR level instead (``inline="ir"``, chosen
     automatically): a function passed to a compiled call would be a run-time address, which no cache can hold.
     ``CFTLAB_INLINE=numba`` in the environment (read at import) inlines every law at the IR level, as the engine did
-    before: a cold compile about half again as long, a run 10–15 % faster (docs/design.md, "What a kernel
-    costs to compile").
+    before: a longer cold compile and a faster run (the numbers: docs/design.md, "What a kernel costs to
+    compile").
 
     ``inline=False`` keeps a long law (a URDF arm's tree algorithms) a separate compiled function, cached on disk,
     that the kernel calls: a call costs little next to the law's own work. Such a law runs with numba's reference
